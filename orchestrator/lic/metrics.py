@@ -1,0 +1,40 @@
+"""Per-trial measures: impedance error (36), reference trajectory error, contact force."""
+from __future__ import annotations
+
+import numpy as np
+
+from lic_controller.law import impedance_error, rms
+
+from .scenario import Scenario
+from .trial import TrialRecord
+
+
+def reference_on_grid(scenario: Scenario):
+    """``X_d, Ẋ_d, Ẍ_d`` on the scenario's sample grid, each ``(N, 3)``."""
+    return scenario.trajectory.sample(scenario.grid.times())
+
+
+def trial_impedance_error(scenario: Scenario, record: TrialRecord, reference=None) -> np.ndarray:
+    """``w_k(t_j)`` of (36), shape ``(N, 3)`` [N, N m]."""
+    xd, xd_dot, xd_ddot = reference if reference is not None else reference_on_grid(scenario)
+    return impedance_error(scenario.target, xd - record.X, xd_dot - record.Xdot,
+                           xd_ddot - record.Xddot, record.F)
+
+
+def trial_metrics(scenario: Scenario, record: TrialRecord, reference=None) -> dict:
+    """The numbers of one trial that ``summary.json`` keeps."""
+    reference = reference if reference is not None else reference_on_grid(scenario)
+    w = trial_impedance_error(scenario, record, reference)
+    e = reference[0] - record.X
+    return {
+        "trial": int(record.trial),
+        "rms_impedance_error": rms(w).tolist(),
+        "max_abs_impedance_error": np.max(np.abs(w), axis=0).tolist(),
+        "rms_trajectory_error": rms(e).tolist(),
+        "max_abs_trajectory_error": np.max(np.abs(e), axis=0).tolist(),
+        "rms_z": rms(record.z).tolist(),
+        "max_contact_force": float(np.max(record.F[:, 0])),
+        "contact_samples": int(np.count_nonzero(record.F[:, 0] > 0.0)),
+        "contact_height": float(record.contact_height),
+        "wall_time_s": float(record.wall_time_s),
+    }

@@ -1,0 +1,90 @@
+"""The in-process reference run: the same cores as the FMUs, stepped without FMI.
+
+It follows the master's ordering exactly (Gauss-Seidel: plant outputs -> controller ->
+plant; Jacobi: both step on the previous exchange), so the FMU path must reproduce it to
+round-off (``tests/test_fmu_equivalence.py``).
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from lic_controller.controller import LearningImpedanceController
+from lic_controller.memory import MemoryStore
+from scara_plant.plant import ScaraPlant
+
+from .scenario import Scenario
+from .trial import MeasurementNoise, TrialRecord
+
+
+def make_controller(scenario: Scenario, store: MemoryStore | None = None,
+                    key: str = "controller", memory_file: str = "",
+                    learning: bool | None = None) -> LearningImpedanceController:
+    """A core controller with the scenario's impedance, gains, grid and built-in reference."""
+    return LearningImpedanceController(
+        scenario.target, scenario.gains, scenario.grid, reference=scenario.trajectory,
+        learning=scenario.learning if learning is None else learning, key=key,
+        store=MemoryStore() if store is None else store, memory_file=memory_file)
+
+
+def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceController,
+                         trial: int, contact_height: float) -> TrialRecord:
+    """Step one trial of the cores; the controller must be at the start of a trial."""
+    grid = scenario.grid
+    h, samples = grid.step_size, grid.samples
+    plant = ScaraPlant(scenario.robot, scenario.environment_for(contact_height),
+                       scenario.trajectory.initial_position())
+    rec = TrialRecord.empty(trial, samples, h, contact_height)
+    noise = MeasurementNoise(scenario.noise, scenario.seed, trial, samples)
+    jacobi = scenario.master == "jacobi"
+    torque = [0.0, 0.0, 0.0]
+    start = time.perf_counter()
+    for j in range(samples):
+        x, x_dot, force = plant.q, plant.qd, plant.force
+        rec.X[j], rec.Xdot[j], rec.F[j] = x, x_dot, force
+        mx, mxd, mf = noise.apply(j, x, x_dot, force)
+        T, z, m = controller.step(mx, mxd, mf)
+        rec.T[j], rec.z[j], rec.m[j] = T, z, m
+        # Gauss-Seidel: the torque of sample j acts over [t_j, t_j+1); Jacobi: both step on
+        # the previous exchange, so the plant still holds T_{j-1}
+        plant.set_torque(torque if jacobi else T)
+        rec.Xddot[j] = plant.acceleration
+        plant.step(h)
+        torque = T
+    rec.wall_time_s = time.perf_counter() - start
+    rec.completed = controller.completed
+    return rec
+
+
+def run_in_process(scenario: Scenario, trials: int | None = None,
+                   store: MemoryStore | None = None, learning_schedule=None):
+    """Run the scenario's trials on the cores; returns the list of :class:`TrialRecord`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    trials : int, optional
+        Number of trials (default: the scenario's).
+    store : MemoryStore, optional
+        Where the learned profile lives (default: a fresh private store).
+    learning_schedule : sequence of bool, optional
+        Learning on/off per trial (default: the scenario's setting for every trial).
+    """
+    trials = scenario.trials if trials is None else trials
+    heights = scenario.with_overrides({"trial": {"trials": trials}}).contact_heights()
+    controller = None
+    records = []
+    for k in range(trials):
+        learning = scenario.learning if learning_schedule is None else bool(learning_schedule[k])
+        if controller is None:
+            controller = make_controller(scenario, store=store, learning=learning)
+        else:
+            controller.learning = learning
+            controller.next_trial()
+        records.append(run_trial_in_process(scenario, controller, k, heights[k]))
+    return records
+
+
+def final_profile(store: MemoryStore, key: str = "controller") -> np.ndarray:
+    return store.peek(key).feedforward.copy()

@@ -1,0 +1,185 @@
+"""The scenario of a learning run, as data.
+
+The built-in default is the paper's experiment (Section IV). A TOML file overrides any part
+of it; unknown sections or keys are errors. Sections and keys::
+
+    [trial]        step_size, samples, trials, seed
+    [controller]   inertia, damping, stiffness (M_m, C_m, K_m of (32)),
+                   k1, a, alpha, beta, lead (gains (22)/(35)), learning
+    [trajectory]   the reference (33), see lic_controller.reference.ReferenceTrajectory
+    [robot]        m1, m2, m3, a2, a3, gravity, viscous_friction, coulomb_friction,
+                   coulomb_velocity, substeps
+    [environment]  contact_stiffness, contact_height, contact_height_variation, contact_damping
+    [noise]        position_std, velocity_std, force_std (added to the measurements), seeded
+    [master]       algorithm ("gauss-seidel" or "jacobi")
+"""
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+import math
+import tomllib
+
+import numpy as np
+
+from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
+                                       require_int)
+from lic_controller.reference import ReferenceTrajectory
+from scara_plant.parameters import EnvironmentParameters, ScaraParameters
+from scara_plant.parameters import ParameterError as PlantParameterError
+
+PARAMETER_ERRORS = (ParameterError, PlantParameterError)
+
+MASTER_ALGORITHMS = ("gauss-seidel", "jacobi")
+
+DEFAULT_SCENARIO: dict = {
+    "name": "paper-experiment",
+    "trial": {"step_size": 1.0 / 244.0, "samples": 3600, "trials": 30, "seed": 0},
+    "controller": {
+        "inertia": [50.0, 40.0, 40.0],
+        "damping": [200.0, 200.0, 200.0],
+        "stiffness": [800.0, 1000.0, 1000.0],
+        "k1": [100.0, 12.0, 12.0],
+        "a": [2.5, 10.0 / 12.0, 10.0 / 12.0],
+        "alpha": [1.0, 4.0, 4.0],
+        "beta": [1.5, 1.0, 1.0],
+        "lead": 1,
+        "learning": True,
+    },
+    "trajectory": {
+        "z_start": 0.0, "z_depth": 0.045, "z_down_time": 1500.0 / 244.0,
+        "z_up_time": 3000.0 / 244.0, "theta2_start": 2.017, "theta2_end": 2.617,
+        "theta3_start": 1.885, "theta3_end": 1.385, "theta_move_time": 3000.0 / 244.0,
+    },
+    "robot": {
+        "m1": 1.5, "m2": 1.5, "m3": 1.0, "a2": 0.35, "a3": 0.30, "gravity": 9.81,
+        "viscous_friction": [10.0, 0.5, 0.2], "coulomb_friction": [4.0, 0.4, 0.2],
+        "coulomb_velocity": 0.02, "substeps": 8,
+    },
+    "environment": {
+        "contact_stiffness": 5000.0, "contact_height": -0.02,
+        "contact_height_variation": 0.002, "contact_damping": 0.0,
+    },
+    "noise": {"position_std": 0.0, "velocity_std": 0.0, "force_std": 0.0},
+    "master": {"algorithm": "gauss-seidel"},
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is malformed (unknown key, wrong type, bad value)."""
+
+
+def merge(base: dict, override: dict, path: str = "") -> dict:
+    """``base`` with ``override`` applied; keys unknown to ``base`` are errors."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        where = f"{path}{key}"
+        if key not in base:
+            allowed = ", ".join(sorted(base))
+            raise ScenarioError(f"unknown key {where!r} in scenario; allowed here: {allowed}")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{where!r} must be a table (section), got {value!r}")
+            out[key] = merge(base[key], value, where + ".")
+        else:
+            if isinstance(value, dict):
+                raise ScenarioError(f"{where!r} must be a value, not a table")
+            out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A validated scenario. Build it with :func:`scenario_from_dict` or :func:`load_scenario`."""
+
+    data: dict
+    target: TargetImpedance
+    gains: LearningGains
+    grid: TrialGrid
+    trajectory: ReferenceTrajectory
+    robot: ScaraParameters
+    environment: EnvironmentParameters
+    trials: int
+    seed: int
+    learning: bool
+    contact_height_variation: float
+    noise: dict
+    master: str
+
+    @property
+    def name(self) -> str:
+        return self.data["name"]
+
+    def contact_heights(self) -> np.ndarray:
+        """``X_s`` of every trial: nominal plus a seeded uniform offset in ``±variation``."""
+        rng = np.random.default_rng(self.seed)
+        offsets = rng.uniform(-1.0, 1.0, self.trials) * self.contact_height_variation
+        return self.environment.contact_height + offsets
+
+    def environment_for(self, contact_height: float) -> EnvironmentParameters:
+        return EnvironmentParameters(self.environment.contact_stiffness, float(contact_height),
+                                     self.environment.contact_damping)
+
+    def with_overrides(self, override: dict) -> "Scenario":
+        return scenario_from_dict(merge(self.data, override))
+
+
+def _number(name, value, low=None, high=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ParameterError(name, value, "a finite number")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ParameterError(name, value, f"a number in [{low}, {high}]")
+    return float(value)
+
+
+def scenario_from_dict(data: dict) -> Scenario:
+    """Validate a full scenario dictionary (the default merged with overrides)."""
+    data = merge(DEFAULT_SCENARIO, data)
+    c, t, r, e = data["controller"], data["trial"], data["robot"], data["environment"]
+    if not isinstance(data["name"], str):
+        raise ScenarioError(f"'name' must be a string, got {data['name']!r}")
+    target = TargetImpedance(c["inertia"], c["damping"], c["stiffness"])
+    gains = LearningGains(c["k1"], c["a"], c["alpha"], c["beta"], c["lead"])
+    if target.n != 3 or gains.n != 3:
+        raise ParameterError("controller", "vectors", "3 entries each (z1, θ2, θ3)")
+    grid = TrialGrid(t["step_size"], t["samples"])
+    if gains.lead >= grid.samples:
+        raise ParameterError("controller.lead", gains.lead, f"an integer in [0, {grid.samples - 1}]")
+    if not isinstance(c["learning"], bool):
+        raise ParameterError("controller.learning", c["learning"], "true or false")
+    trajectory = ReferenceTrajectory(**data["trajectory"])
+    robot = ScaraParameters(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in r.items()})
+    env = EnvironmentParameters(e["contact_stiffness"], e["contact_height"], e["contact_damping"])
+    variation = _number("environment.contact_height_variation", e["contact_height_variation"], 0.0, 1.0)
+    noise = {k: _number(f"noise.{k}", v, 0.0, 1e3) for k, v in data["noise"].items()}
+    algorithm = data["master"]["algorithm"]
+    if algorithm not in MASTER_ALGORITHMS:
+        raise ParameterError("master.algorithm", algorithm, " or ".join(MASTER_ALGORITHMS))
+    return Scenario(data=data, target=target, gains=gains, grid=grid, trajectory=trajectory,
+                    robot=robot, environment=env,
+                    trials=require_int("trial.trials", t["trials"], 1, 1_000_000),
+                    seed=require_int("trial.seed", t["seed"], 0, 2**63 - 1),
+                    learning=c["learning"], contact_height_variation=variation, noise=noise,
+                    master=algorithm)
+
+
+def load_scenario(path: str | None = None, overrides: dict | None = None) -> Scenario:
+    """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``."""
+    data: dict = {}
+    if path:
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except OSError as exc:
+            raise ScenarioError(f"cannot read scenario file {path!r}: {exc.strerror}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ScenarioError(f"scenario file {path!r} is not valid TOML: {exc}") from None
+    merged = merge(DEFAULT_SCENARIO, data)
+    if overrides:
+        merged = merge(merged, overrides)
+    return scenario_from_dict(merged)
+
+
+def default_scenario() -> Scenario:
+    """The paper's experiment."""
+    return scenario_from_dict({})
