@@ -1,0 +1,155 @@
+"""pythonfmu slave of the learning impedance controller: FMI variables -> the core.
+
+All math is in :mod:`lic_controller`; this class only maps FMI variables onto it.
+The learned profile lives in the core's process-wide ``MemoryStore`` keyed by the instance
+name, so it survives ``fmi2Reset`` (which makes pythonfmu build a new object of this class)
+and ``fmi2FreeInstance`` + ``fmi2Instantiate``; with ``memory_file`` it survives the process.
+"""
+import math
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.default_experiment import DefaultExperiment
+
+from fmu_common import VariableTable, add_unit_definitions
+from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
+from lic_controller.memory import MemoryFileError
+from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
+                                       paper_gains, paper_grid, paper_target_impedance)
+from lic_controller.reference import ReferenceTrajectory
+
+_LENGTH = ("m", "rad", "rad")
+_SPEED = ("m/s", "rad/s", "rad/s")
+_FORCE = ("N", "N.m", "N.m")
+_REFERENCE_FIELDS = ("z_start", "z_depth", "z_down_time", "z_up_time", "theta2_start",
+                     "theta2_end", "theta3_start", "theta3_end", "theta_move_time")
+_REFERENCE_UNITS = ("m", "m", "s", "s", "rad", "rad", "rad", "rad", "s")
+
+
+class LearningImpedanceController(Fmi2Slave):
+    author = "learning-impedance-control project"
+    description = ("Learning impedance controller of Cheah & Wang: law (13), compensator (16), "
+                   "learned feedforward (14) that persists across fmi2Reset")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=3600.0 / 244.0,
+                                           step_size=1.0 / 244.0)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        target, gains, grid = paper_target_impedance(), paper_gains(), paper_grid()
+        # parameters
+        self.M_m, self.C_m, self.K_m = (target.inertia.copy(), target.damping.copy(),
+                                        target.stiffness.copy())
+        self.k1, self.a = gains.k1.copy(), gains.a.copy()
+        self.alpha, self.beta = gains.alpha.copy(), gains.beta.copy()
+        self.lead = gains.lead
+        self.step_size = grid.step_size
+        self.samples = grid.samples
+        self.learning = True
+        self.use_builtin_reference = True
+        self.memory_file = ""
+        reference = ReferenceTrajectory()
+        self.reference = {name: getattr(reference, name) for name in _REFERENCE_FIELDS}
+        # inputs and outputs
+        self.X = [0.0] * 3
+        self.Xdot = [0.0] * 3
+        self.F = [0.0] * 3
+        self.X_d = list(reference.initial_position())
+        self.Xdot_d = [0.0] * 3
+        self.T = [0.0] * 3
+        self.z = [0.0] * 3
+        self.m = [0.0] * 3
+        self.trial = 0
+        self.core = None
+
+        v = VariableTable(self)
+        self._variables = v
+        for name, desc, units in (
+                ("X", "measured position X{i} of {axis}", _LENGTH),
+                ("Xdot", "measured velocity dX{i}/dt of {axis}", _SPEED),
+                ("F", "measured contact force F{i} on {axis}", _FORCE),
+                ("X_d", "reference position X_d{i} of {axis} (used when use_builtin_reference=false)", _LENGTH),
+                ("Xdot_d", "reference velocity dX_d{i}/dt of {axis} (used when use_builtin_reference=false)", _SPEED)):
+            v.real_vector(name, (lambda n=name: getattr(self, n)), causality="input",
+                          description=desc, units=units)
+        v.real_vector("T", lambda: self.T, causality="output", units=_FORCE,
+                      description="task-space force/torque T{i} of (13) on {axis}, held over the sample")
+        v.real_vector("z", lambda: self.z, causality="output", units=_SPEED,
+                      description="intermediate error z{i} of (15) on {axis}")
+        v.real_vector("m", lambda: self.m, causality="output", units=_FORCE,
+                      description="learned feedforward m_k{i} in use (14) on {axis}")
+        v.integer("trial", lambda: self.trial, causality="output",
+                  description="index of the current trial: trials completed on this memory before it")
+        for name, desc, units in (
+                ("M_m", "target inertia M_m{i} of (7)/(32), > 0", ("kg", "kg.m2", "kg.m2")),
+                ("C_m", "target damping C_m{i} of (7)/(32), > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
+                ("K_m", "target stiffness K_m{i} of (7)/(32), > 0", ("N/m", "N.m/rad", "N.m/rad")),
+                ("k1", "feedback gain k1{i} of (22), K_v = K_y = k1, > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
+                ("a", "position weight a{i} of (15), K_p = a k1, > 0", ("1/s",) * 3),
+                ("alpha", "compensator pole alpha{i} of (16), > 0", ("1/s",) * 3),
+                ("beta", "learning rate beta{i} of (14), in (0, 2)", (None,) * 3)):
+            v.real_vector(name, (lambda n=name: getattr(self, n)), causality="parameter",
+                          description=desc, units=units)
+        v.integer("lead", lambda: self.lead, self._setter("lead"), causality="parameter",
+                  description="lead of the learning update in samples: m_k+1[j] = m_k[j] + beta k1 z_k[j+lead], >= 0")
+        v.real("step_size", lambda: self.step_size, self._setter("step_size"), causality="parameter",
+               unit="s", description="sample period h of the trial grid; every doStep must be this long")
+        v.integer("samples", lambda: self.samples, self._setter("samples"), causality="parameter",
+                  description="samples N per trial; the update (14) is committed after sample N-1")
+        v.boolean("learning", lambda: self.learning, self._setter("learning"), causality="parameter",
+                  description="apply the learning update (14) at the end of each complete trial")
+        v.boolean("use_builtin_reference", lambda: self.use_builtin_reference,
+                  self._setter("use_builtin_reference"), causality="parameter",
+                  description="use the built-in reference (33) instead of the inputs X_d, Xdot_d")
+        v.string("memory_file", lambda: self.memory_file, self._setter("memory_file"),
+                 causality="parameter",
+                 description="optional file that keeps the learned profile across processes (empty: none)")
+        for name, unit in zip(_REFERENCE_FIELDS, _REFERENCE_UNITS):
+            v.real(f"reference.{name}", (lambda n=name: self.reference[n]),
+                   (lambda value, n=name: self.reference.__setitem__(n, value)),
+                   causality="parameter", unit=unit,
+                   description=f"built-in reference (33): {name}")
+
+    def _setter(self, name):
+        return lambda value: setattr(self, name, value)
+
+    def to_xml(self, model_options=dict()):
+        return add_unit_definitions(super().to_xml(model_options), self._variables.units)
+
+    # -- FMI ------------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            target = TargetImpedance(self.M_m, self.C_m, self.K_m)
+            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead)
+            grid = TrialGrid(self.step_size, self.samples)
+            if gains.lead >= grid.samples:
+                raise ParameterError("lead", gains.lead, f"an integer in [0, {grid.samples - 1}]")
+            reference = ReferenceTrajectory(**self.reference) if self.use_builtin_reference else None
+            self.core = ControllerCore(target, gains, grid, reference=reference,
+                                       learning=self.learning, key=self.instance_name,
+                                       memory_file=self.memory_file)
+        except (ParameterError, MemoryFileError, ValueError) as exc:
+            self.log(str(exc), Fmi2Status.error)
+            raise
+        self.trial = self.core.trial_index
+        self.m = list(self.core.m)
+
+    def do_step(self, current_time, step_size):
+        core = self.core
+        if not math.isclose(step_size, core.grid.step_size, rel_tol=1e-9, abs_tol=0.0):
+            self.log(f"doStep: communication step {step_size!r} s differs from the parameter "
+                     f"step_size = {core.grid.step_size!r} s", Fmi2Status.error)
+            return False
+        try:
+            if self.use_builtin_reference:
+                T, z, m = core.step(self.X, self.Xdot, self.F)
+            else:
+                T, z, m = core.step(self.X, self.Xdot, self.F, self.X_d, self.Xdot_d)
+        except SignalError as exc:
+            self.log(f"doStep at t = {current_time!r}: {exc}; the trial will not be committed",
+                     Fmi2Status.error)
+            return False
+        self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
+        if core.completed:
+            self.trial = core.trial_index + 1
+        return True

@@ -1,0 +1,84 @@
+"""Building the controller and plant FMUs with pythonfmu (``lic build``).
+
+Each FMU bundles its slave script, its numpy-only core package and the shared FMI
+plumbing (:mod:`fmu_common`); nothing of the orchestrator goes in.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+import hashlib
+import os
+from pathlib import Path
+import shutil
+import tempfile
+
+from pythonfmu.builder import FmuBuilder
+
+ROOT = Path(__file__).resolve().parents[2]
+"""The project's top folder (holding fmu_src/, plant/, fmu_common/)."""
+
+
+@dataclass(frozen=True)
+class FmuSource:
+    """What goes into one FMU."""
+
+    name: str
+    script: Path
+    packages: tuple
+    documentation: Path | None = None
+
+
+CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
+                       (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common"),
+                       ROOT / "fmu_src" / "documentation")
+PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
+                  (ROOT / "plant" / "scara_plant", ROOT / "fmu_common"),
+                  ROOT / "plant" / "documentation")
+SOURCES = (CONTROLLER, PLANT)
+
+
+def _source_digest(source: FmuSource) -> str:
+    digest = hashlib.sha256()
+    files = [source.script]
+    for package in source.packages:
+        files += sorted(p for p in package.rglob("*.py"))
+    if source.documentation and source.documentation.exists():
+        files += sorted(p for p in source.documentation.rglob("*") if p.is_file())
+    for f in files:
+        digest.update(str(f.relative_to(ROOT)).encode())
+        digest.update(f.read_bytes())
+    return digest.hexdigest()
+
+
+def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bool = False) -> Path:
+    """Build one FMU into ``out_dir`` (skipped when its sources have not changed).
+
+    Returns the path of the ``.fmu`` file.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    fmu = out_dir / f"{source.name}.fmu"
+    stamp = out_dir / f".{source.name}.sha256"
+    digest = _source_digest(source)
+    if not force and fmu.exists() and stamp.exists() and stamp.read_text() == digest:
+        return fmu
+    with tempfile.TemporaryDirectory(prefix="lic-build-") as tmp:
+        project_files = []
+        for package in source.packages:
+            dest = Path(tmp) / package.name
+            shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            project_files.append(dest)
+        doc = source.documentation if source.documentation and source.documentation.exists() else None
+        built = FmuBuilder.build_FMU(source.script, dest=tmp, project_files=project_files,
+                                     documentation_folder=doc)
+        partial = out_dir / f".{source.name}.fmu.partial"
+        shutil.copyfile(built, partial)
+        os.replace(partial, fmu)
+    stamp.write_text(digest)
+    return fmu
+
+
+def build_fmus(out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:
+    """Build both FMUs; returns ``{"controller": path, "plant": path}``."""
+    return {"controller": build_fmu(CONTROLLER, out_dir, force),
+            "plant": build_fmu(PLANT, out_dir, force)}
