@@ -1,0 +1,85 @@
+"""Plots of a results folder, like the paper's Figs. 5-11."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .results import read_summary, read_trial  # noqa: E402
+
+JOINTS = ("joint one (z1) [N]", "joint two (θ2) [N m]", "joint three (θ3) [N m]")
+ERROR_UNITS = ("z1 [m]", "θ2 [rad]", "θ3 [rad]")
+
+
+def _first_last(out_dir, summary):
+    trials = [t["trial"] for t in summary["trials"]]
+    return read_trial(out_dir, trials[0]), read_trial(out_dir, trials[-1]), trials[0], trials[-1]
+
+
+def plot_results(out_dir) -> list[Path]:
+    """Write the PNG plots of a results folder; returns their paths."""
+    out_dir = Path(out_dir)
+    summary = read_summary(out_dir)
+    first, last, k0, k1 = _first_last(out_dir, summary)
+    paths = []
+
+    def overlay(signal, ylabels, title, filename, column=None):
+        fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+        for i, ax in enumerate(axes):
+            for data, k, style in ((first, k0, "-"), (last, k1, "-")):
+                ax.plot(data["time"], signal(data)[:, i], style, lw=1, label=f"trial {k}")
+            ax.set_ylabel(ylabels[i])
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="upper right")
+        axes[0].set_title(title)
+        axes[-1].set_xlabel("time [s]")
+        fig.tight_layout()
+        path = out_dir / filename
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+
+    overlay(lambda d: d["w"], JOINTS, "Impedance error (36), first and last trial (Figs. 5-7)",
+            "impedance_error.png")
+    scenario = summary["scenario"]
+    from lic.scenario import scenario_from_dict
+    from lic.metrics import reference_on_grid
+    xd = reference_on_grid(scenario_from_dict(scenario))[0]
+    overlay(lambda d: xd - d["X"], ERROR_UNITS,
+            "Reference trajectory error X_d - X, first and last trial (Figs. 8-10)",
+            "trajectory_error.png")
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for data, k in ((first, k0), (last, k1)):
+        ax.plot(data["time"], data["F"][:, 0], lw=1, label=f"trial {k}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("contact force f1 [N]")
+    ax.set_title("Contact force (Fig. 11)")
+    ax.grid(True, alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = out_dir / "contact_force.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+
+    trials = [t["trial"] for t in summary["trials"]]
+    rms = np.array([t["rms_impedance_error"] for t in summary["trials"]])
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for i, label in enumerate(("z1 [N]", "θ2 [N m]", "θ3 [N m]")):
+        ax.semilogy(trials, rms[:, i], "o-", ms=3, label=label)
+    ax.set_xlabel("trial k")
+    ax.set_ylabel("RMS impedance error w_k")
+    ax.set_title("RMS impedance error (36) per trial")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    path = out_dir / "rms_impedance_error.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    paths.append(path)
+    return paths
