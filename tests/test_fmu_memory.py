@@ -1,0 +1,76 @@
+"""Through real FMUs in fmpy: the learned profile persists across reset and
+re-instantiation, a trial cut short commits nothing, instances learn apart."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lic.master import CoSimulation
+from lic.scenario import default_scenario
+from lic_controller.learning import learning_update
+
+SHORT = {"trial": {"samples": 600}}
+
+
+@pytest.fixture
+def scenario():
+    return default_scenario().with_overrides(SHORT)
+
+
+def expected_next(scenario, record):
+    return learning_update(record.m, record.z, scenario.gains.learning_gain, scenario.gains.lead)
+
+
+def cosim(fmus, name, **kwargs):
+    return CoSimulation(fmus["controller"], fmus["plant"], controller_name=name, **kwargs)
+
+
+def test_profile_survives_reset(fmus, scenario):
+    with cosim(fmus, "reset-test") as cs:
+        r0 = cs.run_trial(scenario, 0, -0.02)
+        r1 = cs.run_trial(scenario, 1, -0.02)   # after fmi2Reset
+        r2 = cs.run_trial(scenario, 2, -0.02)
+    assert np.all(r0.m == 0.0)
+    assert np.abs(r1.m).max() > 1.0
+    np.testing.assert_array_equal(r1.m, expected_next(scenario, r0))
+    np.testing.assert_array_equal(r2.m, expected_next(scenario, r1))
+    assert [r.extra["controller_trial_index"] for r in (r0, r1, r2)] == [1, 2, 3]
+
+
+def test_profile_survives_free_and_instantiate(fmus, scenario):
+    with cosim(fmus, "reinstantiate-test") as cs:
+        r0 = cs.run_trial(scenario, 0, -0.02)
+    with cosim(fmus, "reinstantiate-test") as cs:   # fmi2FreeInstance, fmi2Instantiate
+        r1 = cs.run_trial(scenario, 1, -0.02)
+    np.testing.assert_array_equal(r1.m, expected_next(scenario, r0))
+    assert r1.extra["controller_trial_index"] == 2
+
+
+def test_trial_stopped_half_way_leaves_profile_unchanged(fmus, scenario):
+    with cosim(fmus, "cut-test") as cs:
+        r0 = cs.run_trial(scenario, 0, -0.02)
+        cut = cs.run_trial(scenario, 1, -0.02, samples=scenario.grid.samples // 2)
+        r2 = cs.run_trial(scenario, 2, -0.02)
+    assert not cut.completed
+    np.testing.assert_array_equal(cut.m, expected_next(scenario, r0)[: len(cut.m)])
+    np.testing.assert_array_equal(r2.m, expected_next(scenario, r0))  # the cut trial taught nothing
+    assert r2.extra["controller_trial_index"] == 2
+
+
+def test_two_instances_with_different_names_learn_independently(fmus, scenario):
+    other = scenario.with_overrides({"controller": {"beta": [0.5, 0.5, 0.5]}})
+    a = cosim(fmus, "instance-a", plant_name="plant-a")
+    b = cosim(fmus, "instance-b", plant_name="plant-b")
+    try:
+        a0 = a.run_trial(scenario, 0, -0.02)
+        b0 = b.run_trial(other, 0, -0.018)
+        a1 = a.run_trial(scenario, 1, -0.02)
+        a2 = a.run_trial(scenario, 2, -0.02)
+        b1 = b.run_trial(other, 1, -0.018)
+    finally:
+        a.close()
+        b.close()
+    np.testing.assert_array_equal(a1.m, expected_next(scenario, a0))
+    np.testing.assert_array_equal(a2.m, expected_next(scenario, a1))
+    np.testing.assert_array_equal(b1.m, expected_next(other, b0))
+    assert b1.extra["controller_trial_index"] == 2 and a2.extra["controller_trial_index"] == 3
