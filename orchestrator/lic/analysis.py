@@ -1,0 +1,959 @@
+"""Linear-analysis checks of the learning impedance controller (python-control).
+
+For a :class:`~lic.scenario.Scenario` every joint of the closed loop -- SCARA plant, law (13)
+with the gains (22), compensator (16) -- is linearised about the reference and discretised
+exactly as the FMUs run it:
+
+* the controller samples ``X(t_j), Ẋ(t_j), F(t_j)`` and holds ``T_j = k1 z_j + m_k[j]`` over
+  ``[t_j, t_{j+1})`` (zero-order hold; the Jacobi master delays the torque one more sample);
+* the compensator is the core's exact ZOH step (:func:`lic_controller.law.compensator_discretization`);
+* learning (14) uses the core's lead indices (:func:`lic_controller.learning.lead_indices`).
+
+Per joint (the diagonal SISO loops, ``J = I``) and per mode (free motion; contact with the
+scenario's ``K_s`` and with any further stiffness) the checks are:
+
+1. compensator (16): positive-real (passivity) condition of its core ``1/(s+α)`` and of the
+   whole feedback (13)+(16) seen from the velocity error;
+2. indirect impedance error map (21): poles, stability, strict properness;
+3. target impedance with the environment (28): ``ζ``, ``ω_n``, the ``γ`` bound of Remark 5;
+4. closed-loop stability of a trial without learning: poles, gain/phase/stability margins;
+5. learning convergence of the lifted trial-to-trial map ``z_{k+1} = G z_k``: spectral radius,
+   2-norm, the long-trial bound ``sup_ω |1 + βk1 e^{jωhL} P(e^{jωh})|``, the transient growth
+   ``max_k ||G^k||`` and a verdict;
+6. the theorem's sufficient condition (23): ``l1, l2, l3`` for given or estimated bounds.
+
+All functions return data (python-control systems, arrays, dicts); :func:`analyze` assembles
+the whole report, :func:`format_table` and :func:`plot_loop_gain` present it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+import math
+
+import control as ct
+import numpy as np
+from scipy.sparse.linalg import LinearOperator, eigs
+
+from lic_controller.law import compensator_discretization, compensator_gains
+from lic_controller.learning import lead_indices
+from scara_plant.dynamics import accelerations, bias_forces, contact_force, friction, inertia_matrix
+from scara_plant.parameters import EnvironmentParameters
+
+from .scenario import Scenario
+
+JOINTS = ("z1", "theta2", "theta3")
+"""Joint names in the order of ``X = [z1, θ2, θ3]`` (31)."""
+
+CONTACT_JOINT = 0
+"""The environment (6) acts on the z axis only (34)."""
+
+VERDICTS = ("monotonic", "converges after a transient", "does not converge")
+
+_UNIT_TOL = 1e-9
+
+
+# --------------------------------------------------------------------------------------
+# modes and linearisation of the plant core
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Mode:
+    """An operating mode of the analysis.
+
+    Parameters
+    ----------
+    name : str
+        ``"free"``, ``"contact"`` (the scenario's ``K_s``) or ``"contact@<K_s>"``.
+    stiffness : float
+        Environment stiffness ``K_s`` of (6) on the z axis [N/m]; 0 in free motion.
+    """
+
+    name: str
+    stiffness: float
+
+
+def analysis_modes(scenario: Scenario, stiffnesses=()) -> list[Mode]:
+    """Free motion, contact with the scenario's ``K_s`` and contact with each of ``stiffnesses``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    stiffnesses : sequence of float
+        Further environment stiffnesses ``K_s`` [N/m] (> 0) to analyse.
+    """
+    modes = [Mode("free", 0.0)]
+    ks = scenario.environment.contact_stiffness
+    if ks > 0.0:
+        modes.append(Mode("contact", ks))
+    for k in stiffnesses:
+        k = float(k)
+        if not math.isfinite(k) or k <= 0.0:
+            from lic_controller.parameters import ParameterError
+            raise ParameterError("stiffness", k, "a finite number of N/m > 0")
+        if all(abs(m.stiffness - k) > 1e-12 * k for m in modes):
+            modes.append(Mode(f"contact@{k:g}", k))
+    return modes
+
+
+def linearization_time(scenario: Scenario, at_time: float | None = None) -> float:
+    """Reference instant ``t*`` of the linearisation [s]; default the middle of the trial.
+
+    With the paper's reference (33) the middle of the trial is the bottom of the z stroke
+    (in contact with the default plane) while θ2, θ3 are mid-way.
+    """
+    return 0.5 * scenario.grid.duration if at_time is None else float(at_time)
+
+
+def _analysis_robot(scenario: Scenario, coulomb: str):
+    if coulomb == "ignore":
+        return replace(scenario.robot, coulomb_friction=(0.0, 0.0, 0.0))
+    if coulomb == "slope":
+        return scenario.robot
+    raise ValueError(f"coulomb must be 'ignore' or 'slope', got {coulomb!r}")
+
+
+def _mode_environment(scenario: Scenario, mode: Mode, z: float) -> EnvironmentParameters:
+    """The plant core's environment for ``mode``: the plane 1 mm above ``z`` (in contact)."""
+    if mode.stiffness == 0.0:
+        return EnvironmentParameters(0.0, scenario.environment.contact_height, 0.0)
+    return EnvironmentParameters(mode.stiffness, z + 1e-3, scenario.environment.contact_damping)
+
+
+def joint_linearization(scenario: Scenario, mode: Mode, joint: int, at_time: float | None = None,
+                        coulomb: str = "ignore") -> dict:
+    """Diagonal SISO linearisation of the plant core about the reference.
+
+    Central-difference Jacobians of :func:`scara_plant.dynamics.accelerations` and
+    :func:`~scara_plant.dynamics.contact_force` at ``(X_d(t*), Ẋ_d(t*))`` with the torque that
+    holds the reference (gravity compensated).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    mode : Mode
+    joint : int
+        0 (z1), 1 (θ2) or 2 (θ3).
+    at_time : float, optional
+        Linearisation instant ``t*`` [s] (default :func:`linearization_time`).
+    coulomb : {"ignore", "slope"}
+        Smooth Coulomb friction ``F_c tanh(v/v_c)``: left out, or its slope at ``Ẋ_d(t*)``.
+
+    Returns
+    -------
+    dict
+        ``input_gain`` ``b = ∂q̈_i/∂τ_i`` [1/kg, 1/(kg m²)], ``position_gain`` ``∂q̈_i/∂q_i``
+        [1/s²], ``velocity_gain`` ``∂q̈_i/∂q̇_i`` [1/s], ``force_position`` ``∂F_i/∂q_i`` and
+        ``force_velocity`` ``∂F_i/∂q̇_i`` (the force the controller measures), ``time`` t*.
+    """
+    t = linearization_time(scenario, at_time)
+    robot = _analysis_robot(scenario, coulomb)
+    xd, xd_dot, _ = scenario.trajectory.at(t)
+    env = _mode_environment(scenario, mode, xd[0])
+    tau0 = [robot.z_mass * robot.gravity, 0.0, 0.0]
+
+    def qdd(q, qd, tau):
+        return accelerations(robot, env, q, qd, tau)[0][joint]
+
+    def force(q, qd):
+        return contact_force(env, q[0], qd[0]) if joint == CONTACT_JOINT else 0.0
+
+    def bump(vec, d):
+        out = list(vec)
+        out[joint] += d
+        return out
+
+    dq, dv, dt = 1e-7, 1e-6, 1e-3
+    b = (qdd(xd, xd_dot, bump(tau0, dt)) - qdd(xd, xd_dot, bump(tau0, -dt))) / (2 * dt)
+    kq = (qdd(bump(xd, dq), xd_dot, tau0) - qdd(bump(xd, -dq), xd_dot, tau0)) / (2 * dq)
+    kv = (qdd(xd, bump(xd_dot, dv), tau0) - qdd(xd, bump(xd_dot, -dv), tau0)) / (2 * dv)
+    fq = (force(bump(xd, dq), xd_dot) - force(bump(xd, -dq), xd_dot)) / (2 * dq)
+    fv = (force(xd, bump(xd_dot, dv)) - force(xd, bump(xd_dot, -dv))) / (2 * dv)
+    return {"input_gain": b, "position_gain": kq, "velocity_gain": kv,
+            "force_position": fq, "force_velocity": fv, "time": t}
+
+
+# --------------------------------------------------------------------------------------
+# systems
+# --------------------------------------------------------------------------------------
+def plant_system(lin: dict, step_size: float) -> ct.StateSpace:
+    """Sampled joint plant: ZOH of ``ẍ = b τ + k_q x + k_v ẋ`` (deviations from the reference).
+
+    Parameters
+    ----------
+    lin : dict
+        From :func:`joint_linearization`.
+    step_size : float
+        Sample period ``h`` [s].
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete, input ``tau`` [N, N m], outputs ``x`` [m, rad], ``v`` [m/s, rad/s], ``F`` [N].
+    """
+    a = [[0.0, 1.0], [lin["position_gain"], lin["velocity_gain"]]]
+    c = [[1.0, 0.0], [0.0, 1.0], [lin["force_position"], lin["force_velocity"]]]
+    cont = ct.ss(a, [[0.0], [lin["input_gain"]]], c, np.zeros((3, 1)),
+                 inputs=["tau"], outputs=["x", "v", "F"])
+    return ct.c2d(cont, step_size, "zoh", inputs=["tau"], outputs=["x", "v", "F"], name="plant")
+
+
+def compensator_system(scenario: Scenario, joint: int, discrete: bool = True) -> ct.StateSpace:
+    """Intermediate error (15) with compensator (16): ``(e, ė, F) -> z``, state ``y``.
+
+    Continuous: ``ẏ = -α y + L_p e + L_v ė + L_r F``, ``z = a e + ė + y``. Discrete: the
+    core's exact ZOH step ``y[j+1] = Φ y[j] + Γ (L_p e + L_v ė + L_r F)``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    joint : int
+    discrete : bool
+        Sampled at the scenario's ``h`` (as the FMU runs it) or continuous.
+    """
+    lp, lv, lr = (g[joint] for g in compensator_gains(scenario.target, scenario.gains))
+    a, alpha = scenario.gains.a[joint], scenario.gains.alpha[joint]
+    io = dict(inputs=["e", "edot", "F"], outputs=["z"], name="compensator")
+    if not discrete:
+        return ct.ss([[-alpha]], [[lp, lv, lr]], [[1.0]], [[a, 1.0, 0.0]], **io)
+    phi, gamma = compensator_discretization(alpha, scenario.grid.step_size)
+    return ct.ss([[float(phi)]], [[gamma * lp, gamma * lv, gamma * lr]], [[1.0]],
+                 [[a, 1.0, 0.0]], scenario.grid.step_size, **io)
+
+
+def closed_loop(scenario: Scenario, lin: dict, joint: int) -> dict:
+    """The sampled loop of one joint, as the FMUs run it.
+
+    Deviations from the reference: ``e = -x``, ``ė = -v``; the controller measures the
+    plant's force output ``F``; ``T = k1 z + m`` (13) is held over the sample (Gauss-Seidel)
+    or reaches the plant one sample later (Jacobi).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    lin : dict
+        From :func:`joint_linearization`.
+    joint : int
+
+    Returns
+    -------
+    dict
+        ``learning``: the map ``P`` from the feedforward ``m`` [N, N m] to ``z`` (feedback
+        closed); ``loop``: the loop transfer ``L`` broken at the torque (closed loop
+        ``1/(1+L)``); ``delay``: samples from ``m[j]`` to the first ``z`` it moves
+        (1 Gauss-Seidel, 2 Jacobi).
+    """
+    h = scenario.grid.step_size
+    jacobi = scenario.master == "jacobi"
+    plant = plant_system(lin, h)
+    comp = compensator_system(scenario, joint)
+    k1 = float(scenario.gains.k1[joint])
+    neg = ct.ss([], [], [], -np.eye(2), h, inputs=["x", "v"], outputs=["e", "edot"], name="neg")
+    gain = ct.ss([], [], [], [[k1]], h, inputs=["z"], outputs=["fb"], name="k1")
+    sign = ct.ss([], [], [], [[-1.0]], h, inputs=["fb"], outputs=["L"], name="sign")
+    parts = [plant, comp, neg, gain]
+    if jacobi:   # both FMUs step on the previous exchange: the plant holds T_{j-1}
+        parts.append(ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], h, inputs=["T"],
+                           outputs=["tau"], name="exchange"))
+    drive = "T" if jacobi else "tau"
+    law = ct.summing_junction(["m", "fb"], drive, dt=h, name="law")          # (13), (22)
+    learning = ct.interconnect(parts + [law], inplist=["m"], outlist=["z"], inputs=["m"],
+                               outputs=["z"], name="P", check_unused=False)
+    loop = ct.interconnect(parts + [sign], inplist=[drive], outlist=["L"], inputs=["u"],
+                           outputs=["L"], name="L", check_unused=False)
+    return {"learning": learning, "loop": loop, "delay": 2 if jacobi else 1}
+
+
+# --------------------------------------------------------------------------------------
+# checks 1-4
+# --------------------------------------------------------------------------------------
+def _omega_grid(step_size: float | None, points: int = 2000, low: float = 1e-3,
+                high: float | None = None) -> np.ndarray:
+    """Log-spaced frequencies [rad/s] up to Nyquist ``π/h`` (or ``high``)."""
+    top = math.pi / step_size if high is None else high
+    return np.concatenate([np.logspace(math.log10(low), math.log10(top), points)[:-1],
+                           [top * (1 - 1e-9)]])
+
+
+def compensator_passivity(scenario: Scenario, joint: int, mode: Mode) -> dict:
+    """Check 1: is the compensator (16) (strictly) passive, by the positive-real condition?
+
+    Two maps are checked on a frequency grid (python-control's LMI test needs cvxopt, which
+    the project does not install):
+
+    * the core of (16), ``y/u = 1/(s+α)`` with ``u = L_p e + L_v ė + L_r F`` -- the system the
+      paper calls strictly passive. ``Re H(jω) = α |H(jω)|²``: output strictly passive with
+      index ``α`` (the margin), strictly positive real; sampled (``Γ/(z-Φ)``) it is not
+      positive real (a strictly proper discrete system never is), by ``min Re`` ≈ ``-h/2``;
+    * the whole feedback (13)+(16) from the velocity error ``ė`` to ``k1 z`` with ``e = ė/s``
+      and ``F = K_s e`` -- the interconnection the passivity argument needs. By (18) it is
+      ``k1 (M_m s² + C_m s + K_m + K_s)/(M_m s (s+α))``, positive real iff
+      ``C_m α >= K_m + K_s``; its margin is ``min_ω Re``.
+
+    Returns
+    -------
+    dict
+        ``core_strictly_passive`` (bool), ``core_passivity_index`` (α [1/s]),
+        ``core_min_real_part``, ``sampled_core_min_real_part``, ``feedback_positive_real``,
+        ``feedback_min_real_part`` [N s/m or N m s/rad] and the frequency where it occurs [Hz].
+    """
+    comp = compensator_system(scenario, joint, discrete=False)
+    lp, lv, lr = (g[joint] for g in compensator_gains(scenario.target, scenario.gains))
+    alpha = float(scenario.gains.alpha[joint])
+    h = scenario.grid.step_size
+    w = _omega_grid(None, 800, 1e-3, 1e5)
+    core = ct.ss([[-alpha]], [[1.0]], [[1.0]], [[0.0]])
+    core_fr = ct.frequency_response(core, w).complex.ravel()
+    index = float(np.min(core_fr.real / np.abs(core_fr) ** 2))
+    phi, gamma = compensator_discretization(alpha, h)
+    sampled = ct.ss([[float(phi)]], [[float(gamma)]], [[1.0]], [[0.0]], h)
+    wd = _omega_grid(h, 800)
+    sampled_min = float(np.min(ct.frequency_response(sampled, wd).complex.real))
+    # feedback from ė: e = ė/s, F = K_s e (contact on the z axis only)
+    ks = mode.stiffness if joint == CONTACT_JOINT else 0.0
+    integ = ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], inputs=["edot"], outputs=["e"], name="int")
+    env = ct.ss([], [], [], [[ks]], inputs=["e"], outputs=["F"], name="env")
+    k1 = ct.ss([], [], [], [[float(scenario.gains.k1[joint])]], inputs=["z"], outputs=["Tfb"],
+               name="k1")
+    fb = ct.interconnect([integ, env, comp, k1], inplist=["edot"], outlist=["Tfb"],
+                         inputs=["edot"], outputs=["Tfb"], check_unused=False)
+    fb_fr = ct.frequency_response(fb, w).complex.ravel()
+    i = int(np.argmin(fb_fr.real))
+    return {"core_strictly_passive": bool(index > 0.0 and np.all(core_fr.real > 0.0)),
+            "core_passivity_index": index,
+            "core_min_real_part": float(core_fr.real.min()),
+            "sampled_core_min_real_part": sampled_min,
+            "feedback_positive_real": bool(fb_fr.real.min() >= -1e-12 * np.abs(fb_fr).max()),
+            "feedback_min_real_part": float(fb_fr.real[i]),
+            "feedback_min_real_part_frequency_hz": float(w[i] / (2 * math.pi)),
+            "L_p": float(lp), "L_v": float(lv), "L_r": float(lr)}
+
+
+def impedance_error_map(scenario: Scenario, joint: int) -> dict:
+    """Check 2: the indirect impedance error map (21), ``w̄/z = M_m (s+α)/(M_m s² + C_m s + K_m)``.
+
+    Returns
+    -------
+    dict
+        ``poles`` (list of [re, im]), ``stable``, ``strictly_proper``, ``dc_gain``, and the
+        ZOH-sampled poles' largest modulus ``sampled_pole_radius``.
+    """
+    mm, cm, km = (float(v[joint]) for v in (scenario.target.inertia, scenario.target.damping,
+                                            scenario.target.stiffness))
+    alpha = float(scenario.gains.alpha[joint])
+    sys = ct.tf([mm, mm * alpha], [mm, cm, km])
+    poles = sys.poles()
+    num, den = sys.num[0][0], sys.den[0][0]
+    sampled = ct.c2d(sys, scenario.grid.step_size, "zoh")
+    return {"poles": _complex_list(poles), "stable": bool(np.all(poles.real < 0.0)),
+            "strictly_proper": bool(len(np.trim_zeros(num, "f")) < len(np.trim_zeros(den, "f"))),
+            "dc_gain": float(np.real(sys.dcgain())),
+            "sampled_pole_radius": float(np.max(np.abs(sampled.poles())))}
+
+
+def target_impedance(scenario: Scenario, joint: int, mode: Mode) -> dict:
+    """Check 3: target impedance with the environment (28) and the γ bounds of the theorem.
+
+    ``M_m ë + C_m ė + (K_m + K_s) e = ...``: natural frequency ``ω_n`` and damping ratio
+    ``ζ`` from python-control's ``damp``. With ``A_1 = M_m⁻¹(K_m+K_s) - α M_m⁻¹C_m + α²`` and
+    ``A_2 = M_m⁻¹C_m - α`` (per joint, scalars), the theorem needs
+    ``γ < min{(λ12 λ2)^½ / b_a1, λ2² / (2 b_a1), 1}``; Remark 5 (α = 0) gives
+    ``min{2ζ, 2ζ², 1}``.
+
+    Returns
+    -------
+    dict
+        ``natural_frequency_hz``, ``natural_frequency_rad_s``, ``damping_ratio``, ``A1``,
+        ``A2``, ``gamma_bound`` (with the joint's α; 0 when A1 or A2 is not positive),
+        ``gamma_bound_remark5`` (α = 0).
+    """
+    mm, cm, km = (float(v[joint]) for v in (scenario.target.inertia, scenario.target.damping,
+                                            scenario.target.stiffness))
+    ks = mode.stiffness if joint == CONTACT_JOINT else 0.0
+    wn, zeta, _ = ct.damp(ct.tf([1.0], [mm, cm, km + ks]), doprint=False)
+    wn, zeta = float(wn[0]), float(zeta[0])
+    a1, a2 = _theorem_a(scenario, joint, ks)
+    return {"natural_frequency_rad_s": wn, "natural_frequency_hz": wn / (2 * math.pi),
+            "damping_ratio": zeta, "environment_stiffness": ks, "A1": a1, "A2": a2,
+            "gamma_bound": _gamma_bound(a1, a2),
+            "gamma_bound_remark5": float(min(2 * zeta, 2 * zeta ** 2, 1.0))}
+
+
+def _theorem_a(scenario: Scenario, joint: int, ks: float):
+    mm, cm, km = (float(v[joint]) for v in (scenario.target.inertia, scenario.target.damping,
+                                            scenario.target.stiffness))
+    alpha = float(scenario.gains.alpha[joint])
+    return (km + ks) / mm - alpha * cm / mm + alpha ** 2, cm / mm - alpha
+
+
+def _gamma_bound(a1: float, a2: float) -> float:
+    if a1 <= 0.0 or a2 <= 0.0:
+        return 0.0
+    return float(min(math.sqrt(a1 * a2 * a2) / a1, a2 * a2 / (2.0 * a1), 1.0))
+
+
+def feedback_stability(loops: dict) -> dict:
+    """Check 4: a trial without learning (``m = 0``): closed-loop poles and margins of ``L``.
+
+    Returns
+    -------
+    dict
+        ``closed_loop_stable``, ``pole_radius`` (largest modulus of the sampled poles),
+        ``gain_margin_db``, ``phase_margin_deg``, ``stability_margin`` (``min |1 + L|``),
+        and the crossover frequencies [Hz].
+    """
+    poles = loops["learning"].poles()
+    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    gm, pm, sm, wpc, wgc, wms = ct.stability_margins(loops["loop"])
+    hz = lambda w: None if not np.isfinite(w) else float(w / (2 * math.pi))  # noqa: E731
+    return {"closed_loop_stable": bool(radius < 1.0), "pole_radius": radius,
+            "gain_margin_db": None if not np.isfinite(gm) else float(20 * math.log10(gm)),
+            "phase_margin_deg": None if not np.isfinite(pm) else float(pm),
+            "stability_margin": float(sm),
+            "phase_crossover_hz": hz(wpc), "gain_crossover_hz": hz(wgc)}
+
+
+# --------------------------------------------------------------------------------------
+# check 5: the lifted learning map
+# --------------------------------------------------------------------------------------
+def markov_parameters(system: ct.StateSpace, samples: int) -> np.ndarray:
+    """``[D, CB, CAB, ...]`` of a discrete SISO system (its unit-pulse response), shape (N,)."""
+    h = system.dt
+    resp = ct.impulse_response(system, T=np.arange(samples) * h)
+    return np.asarray(resp.outputs, dtype=float).ravel() * h   # python-control scales by 1/dt
+
+
+@dataclass
+class LiftedLearning:
+    """The trial-to-trial map of ``z`` on the samples the feedforward reaches.
+
+    With ``z_k = P m_k + d`` (``P`` lower-triangular Toeplitz of the Markov parameters, ``d``
+    the trial-invariant response to the reference) and the update (14) with the core's lead
+    indices, ``m_{k+1} = m_k + βk1 S z_k`` (``S[j, lead_indices[j]] = 1``), so
+    ``z_{k+1} = (I + βk1 P S) z_k``. The first ``delay`` samples of ``z`` are set by the
+    initial state and never change (unit eigenvalues that learning cannot touch); ``G`` is
+    the map on the others, ``z[delay:]``.
+
+    Parameters
+    ----------
+    markov : ndarray, shape (N,)
+        Markov parameters of ``P`` (``m`` [N, N m] to ``z`` [m/s, rad/s]).
+    learning_gain : float
+        ``βk1`` of (14) [N s/m, N m s/rad].
+    lead : int
+        Lead ``L`` of the update, samples.
+    delay : int
+        Samples from ``m[j]`` to the first ``z`` it moves.
+    """
+
+    markov: np.ndarray
+    learning_gain: float
+    lead: int
+    delay: int
+
+    def __post_init__(self):
+        n = self.markov.size
+        self.samples = n
+        self.index = lead_indices(n, self.lead)
+        self._nfft = 1 << int(math.ceil(math.log2(2 * n)))
+        self._pf = np.fft.rfft(self.markov, self._nfft)
+
+    # P x (causal convolution) and P^T y, by FFT
+    def _p(self, x):
+        return np.fft.irfft(self._pf * np.fft.rfft(x, self._nfft), self._nfft)[:self.samples]
+
+    def _pt(self, y):
+        r = np.fft.irfft(np.conj(self._pf) * np.fft.rfft(y, self._nfft), self._nfft)
+        return r[:self.samples]
+
+    def apply(self, z):
+        """``G z`` for ``z`` of shape (N - delay,)."""
+        full = np.zeros(self.samples)
+        full[self.delay:] = z
+        return z + self.learning_gain * self._p(full[self.index])[self.delay:]
+
+    def apply_transpose(self, y):
+        """``Gᵀ y``."""
+        full = np.zeros(self.samples)
+        full[self.delay:] = y
+        back = np.bincount(self.index, weights=self._pt(full), minlength=self.samples)
+        return y + self.learning_gain * back[self.delay:]
+
+    @property
+    def size(self) -> int:
+        return self.samples - self.delay
+
+    def matrix(self) -> np.ndarray:
+        """``G`` as a dense matrix, shape (N - delay, N - delay) (for small trials and tests)."""
+        n = self.samples
+        p = np.zeros((n, n))
+        for j in range(n):
+            p[j:, j] = self.markov[:n - j]
+        s = np.zeros((n, n))
+        s[np.arange(n), self.index] = 1.0
+        g = np.eye(n) + self.learning_gain * p @ s
+        return g[self.delay:, self.delay:]
+
+    def is_lower_triangular(self) -> bool:
+        """``G`` is lower triangular when the lead does not exceed the delay."""
+        return self.lead <= self.delay
+
+    def diagonal(self) -> np.ndarray:
+        """Diagonal of ``G``: ``1 + βk1 Σ_{i: index[i] = r} P[r, i]`` for ``r >= delay``."""
+        n = self.samples
+        offsets = self.index - np.arange(n)           # r - i >= 0 for every i
+        d = np.bincount(self.index, weights=self.markov[offsets], minlength=n)
+        return 1.0 + self.learning_gain * d[self.delay:]
+
+    def spectral_radius(self) -> float:
+        """``ρ(G)``: the diagonal when ``G`` is triangular (exact), else ARPACK."""
+        if self.is_lower_triangular():
+            return float(np.max(np.abs(self.diagonal())))
+        op = LinearOperator((self.size, self.size), matvec=self.apply, dtype=float)
+        vals = eigs(op, k=1, which="LM", return_eigenvectors=False, tol=1e-8, maxiter=5000)
+        return float(np.max(np.abs(vals)))
+
+    def power_norms(self, trials: int, tol: float = 1e-5, max_iter: int = 60) -> np.ndarray:
+        """``||G^k||_2`` for ``k = 1 .. trials`` (power iteration on ``(G^k)ᵀ G^k``, warm-started)."""
+        rng = np.random.default_rng(0)
+        v = rng.standard_normal(self.size)
+        v /= np.linalg.norm(v)
+        norms = np.empty(trials)
+        for k in range(1, trials + 1):
+            sigma = 0.0
+            for _ in range(max_iter):
+                u = v
+                for _ in range(k):
+                    u = self.apply(u)
+                new = float(np.linalg.norm(u))
+                for _ in range(k):
+                    u = self.apply_transpose(u)
+                v = u / np.linalg.norm(u)
+                if abs(new - sigma) <= tol * new:
+                    sigma = new
+                    break
+                sigma = new
+            norms[k - 1] = sigma
+        return norms
+
+
+def loop_gain_response(loops: dict, learning_gain: float, lead: int, step_size: float,
+                       omega: np.ndarray | None = None) -> dict:
+    """``g(ω) = 1 + βk1 e^{jωhL} P(e^{jωh})`` on a grid up to Nyquist.
+
+    Parameters
+    ----------
+    loops : dict
+        From :func:`closed_loop`.
+    learning_gain : float
+        ``βk1``.
+    lead : int
+        ``L`` [samples].
+    step_size : float
+        ``h`` [s].
+    omega : ndarray, optional
+        Frequencies [rad/s] (default: 2000 log-spaced points to ``π/h``).
+
+    Returns
+    -------
+    dict
+        ``omega`` [rad/s], ``frequency_hz``, ``response`` (complex ``P``), ``magnitude``
+        ``|g|``, ``bound`` (``sup |g|``) and ``peak_frequency_hz``.
+    """
+    omega = _omega_grid(step_size) if omega is None else np.asarray(omega, dtype=float)
+    p = ct.frequency_response(loops["learning"], omega).complex.ravel()
+    mag = np.abs(1.0 + learning_gain * np.exp(1j * omega * step_size * lead) * p)
+    i = int(np.argmax(mag))
+    return {"omega": omega, "frequency_hz": omega / (2 * math.pi), "response": p,
+            "magnitude": mag, "bound": float(mag[i]),
+            "peak_frequency_hz": float(omega[i] / (2 * math.pi))}
+
+
+def learning_convergence(scenario: Scenario, joint: int, loops: dict, trials: int = 10,
+                         freq: dict | None = None) -> dict:
+    """Check 5: convergence of learning (14) for the scenario's trial length.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    joint : int
+    loops : dict
+        From :func:`closed_loop`.
+    trials : int
+        ``K``: the transient growth is ``max_{k<=K} ||G^k||``.
+    freq : dict, optional
+        A :func:`loop_gain_response` already computed.
+
+    Returns
+    -------
+    dict
+        ``spectral_radius``, ``spectral_radius_without_lead`` (the literal update, lead 0),
+        ``lifted_norm``, ``monotonic_bound``, ``peak_frequency_hz``, ``transient_growth``
+        (``max_k ||G^k||``), ``transient_peak_trial``, ``power_norms`` (list), ``verdict``,
+        ``suggestion``.
+    """
+    gains = scenario.gains
+    n = scenario.grid.samples
+    lg = float(gains.learning_gain[joint])
+    markov = markov_parameters(loops["learning"], n)
+    lifted = LiftedLearning(markov, lg, gains.lead, loops["delay"])
+    literal = LiftedLearning(markov, lg, 0, loops["delay"])
+    rho = lifted.spectral_radius()
+    norms = lifted.power_norms(max(1, int(trials)))
+    freq = freq or loop_gain_response(loops, lg, gains.lead, scenario.grid.step_size)
+    peak = int(np.argmax(norms))
+    verdict = _verdict(rho, norms[0])
+    out = {"spectral_radius": rho, "spectral_radius_without_lead": literal.spectral_radius(),
+           "lifted_norm": float(norms[0]), "monotonic_bound": freq["bound"],
+           "peak_frequency_hz": freq["peak_frequency_hz"],
+           "transient_growth": float(max(1.0, norms[peak])),
+           "transient_peak_trial": int(peak + 1) if norms[peak] > 1.0 else 0,
+           "power_norms": [float(v) for v in norms], "trials_analyzed": int(trials),
+           "first_markov_parameter": float(markov[loops["delay"]]), "verdict": verdict}
+    out["suggestion"] = _suggestion(scenario, joint, out, freq, loops)
+    return out
+
+
+def _verdict(rho: float, norm: float) -> str:
+    if rho >= 1.0 - _UNIT_TOL:
+        return VERDICTS[2]
+    if norm < 1.0:
+        return VERDICTS[0]
+    return VERDICTS[1]
+
+
+def _suggestion(scenario: Scenario, joint: int, res: dict, freq: dict, loops: dict) -> str:
+    """What to change when learning is not monotonic (an empty string when it is)."""
+    gains = scenario.gains
+    if res["verdict"] == VERDICTS[0]:
+        return ""
+    if gains.lead < loops["delay"]:
+        return (f"lead {gains.lead} < loop delay {loops['delay']}: the update cannot reach the "
+                f"samples it should; set controller.lead = {loops['delay']}")
+    if res["spectral_radius"] >= 1.0 - _UNIT_TOL:
+        return "no convergence: reduce beta or change the lead"
+    hints = []
+    # smaller beta: largest scale s of βk1 with sup|1 + s βk1 e^{jωhL} P| < 1
+    p = freq["response"] * np.exp(1j * freq["omega"] * scenario.grid.step_size * gains.lead)
+    lg = float(gains.learning_gain[joint])
+    for s in np.linspace(0.95, 0.05, 19):
+        if np.max(np.abs(1.0 + s * lg * p)) < 1.0:
+            hints.append(f"beta <= {s * gains.beta[joint]:.3g}")
+            break
+    # higher k1 (same β): rebuild the loop with k1 scaled
+    for f in (1.5, 2.0, 3.0, 5.0):
+        k1 = gains.k1.copy()
+        k1[joint] *= f
+        sc = scenario.with_overrides({"controller": {"k1": k1.tolist()}})
+        lp = closed_loop(sc, loops["lin"], joint)
+        lp["lin"] = loops["lin"]
+        if loop_gain_response(lp, lg * f, gains.lead, scenario.grid.step_size)["bound"] < 1.0:
+            hints.append(f"k1 >= {k1[joint]:.3g}")
+            break
+    # Q-filter: below the first frequency where |g| reaches 1 the update contracts
+    above = freq["magnitude"] >= 1.0
+    if above.any() and not above[0]:
+        cut = freq["frequency_hz"][int(np.argmax(above))]
+        hints.append(f"a Q-filter on the update with cut-off below {cut:.3g} Hz")
+    return "; ".join(hints) if hints else "no simple fix found: lower beta and raise k1"
+
+
+# --------------------------------------------------------------------------------------
+# check 6: the theorem's sufficient condition (23)
+# --------------------------------------------------------------------------------------
+BOUND_NAMES = ("c_f", "c_M", "b_M", "kappa1", "kappa2", "b_me", "b_g1")
+"""Bounds of the theorem (Appendix): Lipschitz constants ``c_f`` of ``f`` and ``c_M`` of
+``M⁻¹``; norm bounds ``b_M`` of ``Ṁ``, ``κ̄1`` (and ``κ̄2``, which (72) uses but the paper
+does not define; taken equal to ``κ̄1``) of ``M``; ``b_me = sup ||m_e||``; ``b_g1`` (used in
+``c2`` and ``c4`` but not defined in the paper; 0 unless given)."""
+
+
+def estimate_bounds(scenario: Scenario, mode: Mode, coulomb: str = "ignore",
+                    points: int = 61) -> dict:
+    """Estimate the theorem's bounds from the plant core along the reference.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    mode : Mode
+        The environment's ``K_s`` enters ``f`` (and so ``c_f``) and ``m_e``.
+    coulomb : {"ignore", "slope"}
+    points : int
+        Reference instants sampled.
+
+    Returns
+    -------
+    dict
+        The entries of :data:`BOUND_NAMES`, estimated (``b_g1 = 0``).
+    """
+    robot = _analysis_robot(scenario, coulomb)
+    times = np.linspace(0.0, scenario.grid.duration, points)
+    xd, xdd, xddd = scenario.trajectory.sample(times)
+    env = _mode_environment(scenario, mode, float(np.min(xd[:, 0])))
+    kappa = c_m = b_m = c_f = b_me = 0.0
+    eps = 1e-6
+    for x, v, acc in zip(xd, xdd, xddd):
+        m = np.array(inertia_matrix(robot, x[2]))
+        kappa = max(kappa, np.linalg.norm(m, 2))
+        dm = (np.array(inertia_matrix(robot, x[2] + eps)) - np.array(inertia_matrix(robot, x[2] - eps))) / (2 * eps)
+        b_m = max(b_m, np.linalg.norm(dm * v[2], 2))
+        dinv = (np.linalg.inv(inertia_matrix(robot, x[2] + eps))
+                - np.linalg.inv(inertia_matrix(robot, x[2] - eps))) / (2 * eps)
+        c_m = max(c_m, np.linalg.norm(dinv, 2))
+        jac = np.empty((3, 6))
+        for i in range(6):
+            d = np.zeros(6)
+            d[i] = eps
+            qp, qm = list(x + d[:3]), list(x - d[:3])
+            vp, vm = list(v + d[3:]), list(v - d[3:])
+            jac[:, i] = (np.array(accelerations(robot, env, qp, vp, [0.0] * 3)[0])
+                         - np.array(accelerations(robot, env, qm, vm, [0.0] * 3)[0])) / (2 * eps)
+        c_f = max(c_f, np.linalg.norm(jac, 2))
+        bias = np.array(bias_forces(robot, x[2], v[1], v[2]))
+        fric = np.array([friction(robot, i, v[i]) for i in range(3)])
+        force = np.array([contact_force(env, x[0], v[0]), 0.0, 0.0]) if mode.stiffness else 0.0
+        b_me = max(b_me, np.linalg.norm(m @ acc + bias + fric - force))
+    return {"c_f": float(c_f), "c_M": float(c_m), "b_M": float(b_m), "kappa1": float(kappa),
+            "kappa2": float(kappa), "b_me": float(b_me), "b_g1": 0.0}
+
+
+def sufficient_condition(scenario: Scenario, joint: int, mode: Mode, bounds: dict,
+                         k1: float | None = None) -> dict:
+    """Check 6: ``l1, l2, l3`` of the theorem's condition (23) for one joint.
+
+    The theorem is written for scalar ``k1, α`` and matrices; the experiment's gains are per
+    joint, so each joint is checked with its own ``k1, α, β`` and its own (scalar) ``A_1, A_2``,
+    with ``b_a1 = |A_1|``, ``b_a2 = |A_2|``, ``λ1 = A_1``, ``λ2 = A_2``, ``λ12 = A_1 A_2``;
+    ``γ`` is taken at 0.99 of its bound.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    joint : int
+    mode : Mode
+    bounds : dict
+        The entries of :data:`BOUND_NAMES` (see :func:`estimate_bounds`).
+    k1 : float, optional
+        Evaluate with this ``k1`` instead of the scenario's.
+
+    Returns
+    -------
+    dict
+        ``l1, l2, l3``, ``satisfied``, ``gamma``, ``c`` (the constants ``c1 .. c9``) and
+        ``k1_required`` (the smallest ``k1`` found that satisfies (23); None if none up to 1e9).
+    """
+    beta = float(scenario.gains.beta[joint])
+    k1 = float(scenario.gains.k1[joint]) if k1 is None else float(k1)
+    ks = mode.stiffness if joint == CONTACT_JOINT else 0.0
+    a1, a2 = _theorem_a(scenario, joint, ks)
+    gamma = 0.99 * _gamma_bound(a1, a2)
+    c = _theorem_constants(a1, a2, gamma, bounds)
+    l1, l2, l3 = _ls(k1, beta, gamma, a1, c)
+    out = {"l1": l1, "l2": l2, "l3": l3, "gamma": gamma, "A1": a1, "A2": a2,
+           "satisfied": bool(gamma > 0 and min(l1, l2, l3) >= 0.0),
+           "c": {f"c{i}": float(v) for i, v in sorted(c.items())}, "bounds": dict(bounds)}
+    out["k1_required"] = _k1_required(beta, gamma, a1, c) if gamma > 0 else None
+    return out
+
+
+def _theorem_constants(a1, a2, gamma, b):
+    ba1, ba2, lam1, lam2 = abs(a1), abs(a2), a1, a2
+    k1b, k2b = b["kappa1"], b.get("kappa2", b["kappa1"])
+    c1 = b["c_f"] + b["c_M"] * b["b_me"]
+    c = {1: c1,
+         2: b["b_g1"] + (2 * ba2 + 2 * c1) / k1b,
+         3: ba2 ** 2 * b["b_M"] + (2 * ba1 * ba2 + 2 * c1 * ba2) / k1b,
+         4: ba2 * b["b_g1"] + (ba2 ** 2 + ba1 + c1 + c1 * ba2) / k2b,
+         5: b["b_M"] * ba1 + (ba1 * ba2 + c1 * ba1) / k1b,
+         6: b["b_M"] * ba1 * ba2 + (ba1 ** 2 + c1 * ba1) / k1b,
+         7: lam2 ** 2 - 2 * gamma * lam1,
+         8: ba1 ** 2 * b["b_M"]}
+    c[9] = 2 * c[4] * c[5] * c[6] - c[3] * c[5] ** 2
+    return c
+
+
+def _ls(k1, beta, gamma, lam1, c):
+    g = (2.0 - beta) * k1
+    if gamma <= 0 or c[7] <= 0:
+        return -math.inf, -math.inf, -math.inf
+    l1 = g - c[2] / gamma
+    if l1 <= 0:
+        return float(l1), -math.inf, -math.inf
+    l2 = g - c[3] / c[7] - c[4] ** 2 / (gamma * l1 * c[7])
+    if l2 <= 0:
+        return float(l1), float(l2), -math.inf
+    l3 = (g * (1 - c[3] ** 2 / (gamma ** 2 * lam1 ** 2 * l1 * l2))
+          - c[6] ** 2 / (gamma * lam1 ** 2 * c[7] * l2)
+          - c[9] / (gamma ** 2 * lam1 ** 2 * c[7] * l1 * l2)
+          - c[8] / (gamma * lam1 ** 2))
+    return float(l1), float(l2), float(l3)
+
+
+def _k1_required(beta, gamma, lam1, c):
+    ks = np.logspace(-2, 9, 221)
+    ok = [k for k in ks if min(_ls(k, beta, gamma, lam1, c)) >= 0.0]
+    return float(ok[0]) if ok else None
+
+
+# --------------------------------------------------------------------------------------
+# the whole report
+# --------------------------------------------------------------------------------------
+def analyze_joint(scenario: Scenario, joint: int, mode: Mode, trials: int = 10,
+                  at_time: float | None = None, coulomb: str = "ignore",
+                  with_response: bool = False) -> dict:
+    """Checks 1-5 for one joint in one mode (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``linearization``, ``compensator``, ``impedance_error_map``, ``target_impedance``,
+        ``feedback`` and the learning entries of :func:`learning_convergence` at top level
+        (``spectral_radius``, ``lifted_norm``, ``monotonic_bound``, ``peak_frequency_hz``,
+        ``closed_loop_stable``, ``verdict``, ...). With ``with_response`` the frequency
+        response of ``|1 + βk1 e^{jωhL}P|`` is kept under ``_loop_gain`` (arrays, not JSON).
+    """
+    lin = joint_linearization(scenario, mode, joint, at_time, coulomb)
+    loops = closed_loop(scenario, lin, joint)
+    loops["lin"] = lin
+    fb = feedback_stability(loops)
+    freq = loop_gain_response(loops, float(scenario.gains.learning_gain[joint]),
+                              scenario.gains.lead, scenario.grid.step_size)
+    learn = learning_convergence(scenario, joint, loops, trials, freq)
+    entry = {"joint": JOINTS[joint], "mode": mode.name, "environment_stiffness": mode.stiffness
+             if joint == CONTACT_JOINT else 0.0,
+             **learn, "closed_loop_stable": fb["closed_loop_stable"], "feedback": fb,
+             "compensator": compensator_passivity(scenario, joint, mode),
+             "impedance_error_map": impedance_error_map(scenario, joint),
+             "target_impedance": target_impedance(scenario, joint, mode),
+             "linearization": lin}
+    if not fb["closed_loop_stable"]:
+        entry["verdict"] = VERDICTS[2]
+        entry["suggestion"] = "the feedback loop is unstable without learning: raise k1 or a"
+    if with_response:
+        entry["_loop_gain"] = freq
+    return entry
+
+
+def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
+            coulomb: str = "ignore", bounds: dict | None = None,
+            with_response: bool = False) -> dict:
+    """All checks for every joint and mode of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    stiffnesses : sequence of float
+        Further environment stiffnesses ``K_s`` [N/m] to analyse in contact.
+    trials : int
+        ``K`` for the transient growth ``max_{k<=K} ||G^k||``.
+    at_time : float, optional
+        Linearisation instant on the reference [s] (default the middle of the trial).
+    coulomb : {"ignore", "slope"}
+        Treatment of the smooth Coulomb friction.
+    bounds : dict, optional
+        Bounds for (23) (any of :data:`BOUND_NAMES`); missing ones are estimated.
+    with_response : bool
+        Keep the loop-gain frequency responses (for :func:`plot_loop_gain`).
+
+    Returns
+    -------
+    dict
+        A JSON-ready document (unless ``with_response``): ``scenario``, ``settings``,
+        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), and
+        ``sufficient_condition`` -> joint -> mode.
+    """
+    modes = analysis_modes(scenario, stiffnesses)
+    joints: dict = {name: {} for name in JOINTS}
+    suff: dict = {name: {} for name in JOINTS}
+    cache: dict = {}
+    for mode in modes:
+        est = estimate_bounds(scenario, mode, coulomb)
+        use = {**est, **(bounds or {})}
+        for j, name in enumerate(JOINTS):
+            lin = joint_linearization(scenario, mode, j, at_time, coulomb)
+            key = (j, tuple(round(v, 12) for v in lin.values()))
+            if key not in cache:
+                cache[key] = analyze_joint(scenario, j, mode, trials, at_time, coulomb, with_response)
+            entry = dict(cache[key])
+            entry["mode"] = mode.name
+            joints[name][mode.name] = entry
+            suff[name][mode.name] = sufficient_condition(scenario, j, mode, use)
+    return {"scenario": scenario.name,
+            "settings": {"step_size": scenario.grid.step_size, "samples": scenario.grid.samples,
+                         "lead": scenario.gains.lead, "master": scenario.master,
+                         "trials_analyzed": int(trials), "coulomb_friction": coulomb,
+                         "linearized_at_s": linearization_time(scenario, at_time),
+                         "modes": {m.name: m.stiffness for m in modes}},
+            "joints": joints, "sufficient_condition": suff}
+
+
+def _complex_list(values) -> list:
+    return [[float(np.real(v)), float(np.imag(v))] for v in np.atleast_1d(values)]
+
+
+def strip_responses(report: dict) -> dict:
+    """A copy of ``report`` without the ``_loop_gain`` arrays (JSON-ready)."""
+    out = dict(report)
+    out["joints"] = {j: {m: {k: v for k, v in e.items() if k != "_loop_gain"}
+                         for m, e in modes.items()} for j, modes in report["joints"].items()}
+    return out
+
+
+def format_table(report: dict) -> str:
+    """The compact human table: one row per joint and mode."""
+    head = (f"{'joint':<7} {'mode':<15} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
+            f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")
+    rows = [head, "-" * len(head)]
+    for joint, modes in report["joints"].items():
+        for mode, e in modes.items():
+            pm = e["feedback"]["phase_margin_deg"]
+            sc = report["sufficient_condition"][joint][mode]
+            growth = e["transient_growth"]
+            rows.append(
+                f"{joint:<7} {mode:<15} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
+                f"{'-' if pm is None else format(pm, '.0f'):>6} "
+                f"{e['target_impedance']['damping_ratio']:>6.2f} {e['spectral_radius']:>8.5f} "
+                f"{e['lifted_norm']:>7.4f} {e['monotonic_bound']:>7.4f} "
+                f"{e['peak_frequency_hz']:>8.3g} {growth:>10.3g} "
+                f"{'yes' if sc['satisfied'] else 'no':<12} {e['verdict']}")
+            if e.get("suggestion"):
+                rows.append(f"{'':<24}-> {e['suggestion']}")
+    s = report["settings"]
+    rows.append(f"h = {s['step_size']:.6g} s, N = {s['samples']}, lead = {s['lead']}, "
+                f"master = {s['master']}, K = {s['trials_analyzed']} trials, Coulomb friction "
+                f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s")
+    return "\n".join(rows)
+
+
+def plot_loop_gain(report: dict, path: str) -> str:
+    """Plot ``|1 + βk1 e^{jωhL} P(e^{jωh})|`` per joint and mode against frequency, with 1.
+
+    ``report`` must come from :func:`analyze` with ``with_response=True``. Writes ``path``
+    (any format matplotlib knows from the suffix) and returns it.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(report["joints"]), figsize=(13, 4), sharey=True)
+    for ax, (joint, modes) in zip(np.atleast_1d(axes), report["joints"].items()):
+        for mode, e in modes.items():
+            g = e["_loop_gain"]
+            ax.semilogx(g["frequency_hz"], g["magnitude"], label=f"{mode} (sup {g['bound']:.3f})")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--", label="1 (monotonic limit)")
+        ax.set_title(joint)
+        ax.set_xlabel("frequency [Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    np.atleast_1d(axes)[0].set_ylabel(r"$|1 + \beta k_1 e^{j\omega hL} P(e^{j\omega h})|$")
+    fig.suptitle(f"learning loop gain, scenario {report['scenario']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+__all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_system",
+           "compensator_system", "closed_loop", "compensator_passivity", "impedance_error_map",
+           "target_impedance", "feedback_stability", "markov_parameters", "LiftedLearning",
+           "loop_gain_response", "learning_convergence", "estimate_bounds",
+           "sufficient_condition", "analyze_joint", "analyze", "strip_responses",
+           "format_table", "plot_loop_gain", "BOUND_NAMES", "VERDICTS"]
