@@ -1,0 +1,76 @@
+"""``lic analyze``: the linear-analysis checks of :mod:`lic.analysis` for a scenario."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from lic_controller.parameters import ParameterError
+
+from ..analysis import BOUND_NAMES, analyze, format_table, plot_loop_gain, strip_responses
+from ..scenario import load_scenario
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "analyze", help="linear-analysis checks: will the gains learn, how fast, monotonically?",
+        description="Linearise each joint of the sampled closed loop about the reference (free "
+                    "motion and contact) and report: compensator passivity, the impedance error "
+                    "map (21), the target impedance (28), feedback stability, learning "
+                    "convergence of the lifted trial map, and the theorem's condition (23).")
+    p.add_argument("--config", metavar="FILE", help="scenario TOML (default: the paper's experiment)")
+    p.add_argument("--json", action="store_true", help="print a machine-readable JSON document")
+    p.add_argument("--stiffness", metavar="K_S", type=float, nargs="+", default=[],
+                   help="further environment stiffnesses K_s [N/m] to analyse in contact")
+    p.add_argument("--trials", metavar="K", type=int, default=10,
+                   help="trials over which the transient growth max ||G^k|| is taken (default 10)")
+    p.add_argument("--at-time", metavar="T", type=float, default=None,
+                   help="linearisation instant on the reference [s] (default: mid-trial)")
+    p.add_argument("--coulomb", choices=("ignore", "slope"), default="ignore",
+                   help="smooth Coulomb friction: leave out (default) or use its slope")
+    p.add_argument("--bound", metavar="NAME=VALUE", action="append", default=[],
+                   help=f"a bound of the theorem (23), one of {', '.join(BOUND_NAMES)}; "
+                        "missing ones are estimated from the plant")
+    p.add_argument("--plot", metavar="FILE",
+                   help="write |1 + βk1 e^{jωhL} P| per joint against frequency to FILE")
+    p.set_defaults(func=run)
+
+
+def _bounds(items) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or name not in BOUND_NAMES:
+            raise ParameterError("--bound", item, f"NAME=VALUE with NAME one of {', '.join(BOUND_NAMES)}")
+        try:
+            out[name] = float(value)
+        except ValueError:
+            raise ParameterError("--bound", item, "a number after '='") from None
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.trials < 1:
+        raise ParameterError("--trials", args.trials, "an integer >= 1")
+    scenario = load_scenario(args.config)
+    report = analyze(scenario, stiffnesses=args.stiffness, trials=args.trials,
+                     at_time=args.at_time, coulomb=args.coulomb, bounds=_bounds(args.bound),
+                     with_response=bool(args.plot))
+    if args.plot:
+        plot_loop_gain(report, args.plot)
+    report = strip_responses(report)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2, default=_jsonable)
+        sys.stdout.write("\n")
+    else:
+        print(format_table(report))
+        if args.plot:
+            print(f"plot: {args.plot}")
+    return 0
+
+
+def _jsonable(value):
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return str(value)
