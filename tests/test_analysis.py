@@ -1,0 +1,190 @@
+"""The linear-analysis checks (lic.analysis), verified against the co-simulation."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from lic import analysis as an
+from lic.cli import main
+from lic.experiment import run_scenario
+from lic.reference_run import run_in_process
+from lic.scenario import default_scenario
+from lic_controller.law import rms
+
+FREE_NO_FRICTION = {"environment": {"contact_stiffness": 0.0},
+                    "robot": {"viscous_friction": [0, 0, 0], "coulomb_friction": [0, 0, 0]}}
+STEADY_CONTACT = {"environment": {"contact_height_variation": 0.0}}
+HEAVY_Z_FREE = {"robot": {"m1": 10.0}, "environment": {"contact_stiffness": 0.0}}
+
+
+@pytest.fixture(scope="module")
+def default_report():
+    return an.analyze(default_scenario(), stiffnesses=[5e5], trials=10)
+
+
+def _rms_z(records, joint):
+    """RMS of ``z`` over the samples learning reaches (``z[0]`` is set by the initial state)."""
+    return np.array([rms(r.z[1:, joint]) for r in records])
+
+
+def test_default_scenario_is_monotonic_and_fmu_cosim_falls_every_trial(default_report, fmus):
+    for joint in an.JOINTS:
+        for mode in ("free", "contact"):
+            e = default_report["joints"][joint][mode]
+            assert e["closed_loop_stable"]
+            assert e["verdict"] == "monotonic", (joint, mode, e["lifted_norm"])
+            assert e["spectral_radius"] < e["lifted_norm"] < 1.0
+    # trial-invariant contact point: the ILC setting the analysis is about
+    s = default_scenario().with_overrides(STEADY_CONTACT)
+    assert an.analyze(s)["joints"]["z1"]["contact"]["verdict"] == "monotonic"
+    records = run_scenario(s, trials=10, engine="fmu", build_dir=fmus["controller"].parent).records
+    for j in range(3):
+        z = _rms_z(records, j)
+        assert np.all(np.diff(z) < 0.0), (j, z)
+
+
+def test_heavy_z_axis_is_not_monotonic_and_fmu_cosim_grows_within_bound(fmus):
+    s = default_scenario().with_overrides(HEAVY_Z_FREE)     # m11 = 12.5 kg
+    trials = 8
+    e = an.analyze(s, trials=trials)["joints"]["z1"]["free"]
+    assert e["verdict"] == "converges after a transient"
+    assert e["lifted_norm"] > 1.0 and e["monotonic_bound"] > 1.0 and e["spectral_radius"] < 1.0
+    assert 0.3 < e["peak_frequency_hz"] < 2.0
+    norms = np.array(e["power_norms"])
+    assert norms[-1] > 10.0                               # orders of magnitude of growth ahead
+    records = run_scenario(s, trials=trials, engine="fmu",
+                           build_dir=fmus["controller"].parent).records
+    z = _rms_z(records, 0)
+    grows = np.flatnonzero(np.diff(z) > 0.0)
+    assert grows.size, z                                  # growth within the analysed trials
+    assert z[-1] > z.min() * 2.0
+    # and never faster than the worst case ||G^k|| the analysis predicts (10% slack)
+    for i in range(trials):
+        for k in range(i + 1, trials):
+            assert z[k] <= 1.1 * norms[k - i - 1] * z[i], (i, k, z)
+
+
+def test_heavier_z_axis_threshold_near_six_and_a_half_kg():
+    verdicts = {}
+    for m1 in (2.5, 4.0, 5.0):                            # m11 = 5, 6.5, 7.5 kg
+        s = default_scenario().with_overrides({"robot": {"m1": m1}})
+        verdicts[m1] = an.analyze(s, trials=2)["joints"]["z1"]["free"]["lifted_norm"]
+    assert verdicts[2.5] < 1.0 < verdicts[5.0]
+
+
+def test_stiff_environment_is_not_monotonic(default_report):
+    e = default_report["joints"]["z1"]["contact@500000"]
+    assert e["closed_loop_stable"]
+    assert e["verdict"] == "converges after a transient"
+    assert e["monotonic_bound"] > 1.2 and e["transient_growth"] > 10.0
+    assert e["suggestion"]
+    # the θ joints do not see the plane
+    assert default_report["joints"]["theta2"]["contact@500000"]["verdict"] == "monotonic"
+
+
+def test_free_motion_contraction_matches_cosim_within_10_percent():
+    """The z axis (linear without friction): predicted ||G z_k||/||z_k|| equals the co-simulation's.
+
+    The θ joints are not checked: their SISO time-invariant model leaves out the θ2-θ3
+    coupling through M(q) and its variation along the reference, which dominate the tiny
+    errors left after one trial (see docs/analysis.md).
+    """
+    s = default_scenario().with_overrides(FREE_NO_FRICTION)
+    records = run_in_process(s, trials=5)
+    for j in (0,):
+        lin = an.joint_linearization(s, an.Mode("free", 0.0), j)
+        loops = an.closed_loop(s, lin, j)
+        lifted = an.LiftedLearning(an.markov_parameters(loops["learning"], s.grid.samples),
+                                   float(s.gains.learning_gain[j]), s.gains.lead, loops["delay"])
+        for k in range(len(records) - 1):
+            zk, zn = records[k].z[1:, j], records[k + 1].z[1:, j]
+            predicted = np.linalg.norm(lifted.apply(zk)) / np.linalg.norm(zk)
+            measured = np.linalg.norm(zn) / np.linalg.norm(zk)
+            assert measured < 1.0
+            assert abs(predicted - measured) <= 0.10 * measured, (j, k, predicted, measured)
+
+
+def test_lifted_operator_equals_core_update_and_dense_matrix():
+    """G built from the core's lead indices: G z == z-change of one learning_update."""
+    from lic_controller.learning import learning_update
+    rng = np.random.default_rng(1)
+    n, lg = 40, 150.0
+    markov = np.concatenate([[0.0], -0.004 * 0.97 ** np.arange(n - 1)])
+    for lead in (0, 1, 3):
+        lifted = an.LiftedLearning(markov, lg, lead, 1)
+        z = np.concatenate([[0.0], rng.standard_normal(n - 1)])
+        dm = learning_update(np.zeros((n, 1)), z[:, None], [lg], lead)[:, 0]
+        p = np.array([[markov[r - c] if r >= c else 0.0 for c in range(n)] for r in range(n)])
+        np.testing.assert_allclose(lifted.apply(z[1:]), (z + p @ dm)[1:], atol=1e-12)
+        np.testing.assert_allclose(lifted.matrix() @ z[1:], lifted.apply(z[1:]), atol=1e-12)
+        g = lifted.matrix()
+        np.testing.assert_allclose(lifted.apply_transpose(z[1:]), g.T @ z[1:], atol=1e-12)
+        np.testing.assert_allclose(lifted.power_norms(2)[1], np.linalg.norm(g @ g, 2), rtol=1e-4)
+
+
+def test_literal_update_has_spectral_radius_one(default_report):
+    for joint in an.JOINTS:
+        e = default_report["joints"][joint]["free"]
+        assert e["spectral_radius_without_lead"] == pytest.approx(1.0, abs=1e-12)
+    lit = an.analyze(default_scenario().with_overrides({"controller": {"lead": 0}}), trials=2)
+    for joint in an.JOINTS:
+        assert lit["joints"][joint]["free"]["spectral_radius"] == pytest.approx(1.0, abs=1e-12)
+        assert lit["joints"][joint]["free"]["verdict"] == "does not converge"
+
+
+def test_jacobi_needs_a_lead_of_two():
+    s = default_scenario().with_overrides({"master": {"algorithm": "jacobi"}})
+    e = an.analyze(s, trials=2)["joints"]["z1"]["free"]
+    assert e["spectral_radius"] == pytest.approx(1.0, abs=1e-12)
+    assert "lead = 2" in e["suggestion"]
+    two = an.analyze(s.with_overrides({"controller": {"lead": 2}}), trials=2)["joints"]["z1"]["free"]
+    assert two["spectral_radius"] < 1.0
+
+
+def test_compensator_impedance_map_and_target_impedance(default_report):
+    s = default_scenario()
+    for j, joint in enumerate(an.JOINTS):
+        e = default_report["joints"][joint]["contact"]
+        comp = e["compensator"]
+        assert comp["core_strictly_passive"]
+        assert comp["core_passivity_index"] == pytest.approx(s.gains.alpha[j], rel=1e-6)
+        assert comp["sampled_core_min_real_part"] < 0.0          # sampled: not positive real
+        # whole feedback from ė: positive real iff C_m α >= K_m + K_s (false for (32), (35))
+        assert not comp["feedback_positive_real"]
+        imap = e["impedance_error_map"]
+        assert imap["stable"] and imap["strictly_proper"]
+        ks = s.environment.contact_stiffness if j == 0 else 0.0
+        mm, cm, km = s.target.inertia[j], s.target.damping[j], s.target.stiffness[j]
+        ti = e["target_impedance"]
+        assert ti["natural_frequency_rad_s"] == pytest.approx(np.sqrt((km + ks) / mm))
+        assert ti["damping_ratio"] == pytest.approx(cm / (2 * np.sqrt((km + ks) * mm)))
+        assert 0.0 < ti["gamma_bound"] <= 1.0
+
+
+def test_sufficient_condition_reports_ls_and_the_k1_that_meets_them(default_report):
+    s = default_scenario()
+    sc = default_report["sufficient_condition"]["theta2"]["free"]
+    assert {"l1", "l2", "l3", "satisfied", "k1_required"} <= set(sc)
+    assert not sc["satisfied"] and sc["k1_required"] > s.gains.k1[1]
+    mode = an.Mode("free", 0.0)
+    ok = an.sufficient_condition(s, 1, mode, sc["bounds"], k1=sc["k1_required"] * 1.01)
+    assert ok["satisfied"] and min(ok["l1"], ok["l2"], ok["l3"]) >= 0.0
+
+
+def test_cli_json_table_and_plot(tmp_path, capsys):
+    assert main(["analyze", "--json", "--trials", "3"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    for joint in an.JOINTS:
+        for mode in ("free", "contact"):
+            e = doc["joints"][joint][mode]
+            for key in ("spectral_radius", "lifted_norm", "monotonic_bound", "peak_frequency_hz",
+                        "closed_loop_stable", "verdict"):
+                assert key in e
+    png = tmp_path / "gain.png"
+    assert main(["analyze", "--trials", "2", "--stiffness", "5e4", "--plot", str(png)]) == 0
+    out = capsys.readouterr().out
+    assert "contact@50000" in out and "monotonic" in out
+    assert png.stat().st_size > 10_000
+    assert main(["analyze", "--stiffness", "-1"]) == 2
