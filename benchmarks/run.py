@@ -1,0 +1,455 @@
+"""Performance benchmarks of one trial and of a learning run, side by side.
+
+Run from the project folder (FMUs are built into ``build/`` first if needed)::
+
+    .venv/bin/python benchmarks/run.py                 # all five, 5 repetitions
+    .venv/bin/python benchmarks/run.py --reps 9 --json benchmarks/results.json
+    .venv/bin/python benchmarks/run.py --only 1,2,3    # a subset
+
+The benchmarks (numbering of issue 6):
+
+1. one trial of the default scenario through the two FMUs with the fmpy master
+   (:class:`lic.master.CoSimulation`, recording on): the wall time of ``run_trial``,
+   reset, parameters and initialisation included;
+2. the same trial in-process on the same cores without FMI
+   (:func:`lic.reference_run.run_trial_in_process`); ratio (1)/(2);
+3. the same two FMUs stepped by ``ecospy`` (ecos, a C++ engine) with its own connections and
+   no recording: reset, initialisation and ``N`` steps; ratio (1)/(3);
+4. a 30-trial ``lic run`` as a subprocess (FMUs already built), wall time and peak memory
+   (maximum resident set size of the child, from ``os.wait4``);
+5. a cProfile summary of one FMU trial: shares of plant arithmetic, controller arithmetic,
+   FMI calls (ctypes + pythonfmu's C++ wrapper), the pythonfmu/adapter Python side, and the
+   master loop; plus the cost of a bare pythonfmu call (an FMU that does nothing).
+
+Benchmarks 1-3 run interleaved (1, 2, 3, 1, 2, 3, ...) so that a noisy shared machine
+slows them alike; each figure is the median of the repetitions. Nothing here asserts a time.
+"""
+from __future__ import annotations
+
+import argparse
+import cProfile
+import json
+import os
+import platform
+import pstats
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+BARE_FMU_SOURCE = ROOT / "benchmarks" / "bare_fmu" / "BareSlave.py"
+
+GOALS = {
+    "fmu_trial_s": 0.2,
+    "ratio_fmu_over_in_process": 1.3,
+    "ratio_fmu_over_ecospy": 1.2,
+    "lic_run_30_wall_s": 10.0,
+    "lic_run_30_peak_mb": 300.0,
+}
+
+
+def _median(values):
+    return statistics.median(values) if values else float("nan")
+
+
+# -- 1: the fmpy master ---------------------------------------------------------------------
+class FmuTrial:
+    """Benchmark 1: one trial through the FMUs with :class:`lic.master.CoSimulation`."""
+
+    name = "fmu"
+
+    def __init__(self, scenario, paths):
+        from lic.master import CoSimulation
+        self.scenario = scenario
+        self.heights = scenario.contact_heights()
+        self.cosim = CoSimulation(paths["controller"], paths["plant"],
+                                  controller_name=f"bench-fmu-{os.getpid()}",
+                                  algorithm=scenario.master)
+        self.k = 0
+
+    def __call__(self) -> float:
+        k = self.k % len(self.heights)
+        start = time.perf_counter()
+        self.cosim.run_trial(self.scenario, self.k, self.heights[k])
+        elapsed = time.perf_counter() - start
+        self.k += 1
+        return elapsed
+
+    def close(self):
+        self.cosim.close()
+
+
+# -- 2: the in-process reference run ---------------------------------------------------------
+class InProcessTrial:
+    """Benchmark 2: the same trial on the cores, no FMI (:mod:`lic.reference_run`)."""
+
+    name = "in-process"
+
+    def __init__(self, scenario):
+        from lic_controller.memory import MemoryStore
+        from lic.reference_run import make_controller
+        self.scenario = scenario
+        self.heights = scenario.contact_heights()
+        self.controller = make_controller(scenario, store=MemoryStore(), key="bench-in-process")
+        self.k = 0
+
+    def __call__(self) -> float:
+        from lic.reference_run import run_trial_in_process
+        k = self.k % len(self.heights)
+        start = time.perf_counter()
+        if self.k:
+            self.controller.next_trial()
+        run_trial_in_process(self.scenario, self.controller, self.k, self.heights[k])
+        elapsed = time.perf_counter() - start
+        self.k += 1
+        return elapsed
+
+    def close(self):
+        pass
+
+
+# -- 3: ecospy -----------------------------------------------------------------------------
+class EcosTrial:
+    """Benchmark 3: the two FMUs connected and stepped by ecos (``ecospy``), no recording."""
+
+    name = "ecospy"
+
+    def __init__(self, scenario, paths):
+        from ecospy import EcosSimulation, EcosSimulationStructure
+        from lic.master import controller_parameters, plant_parameters
+        self.samples, h = scenario.grid.samples, scenario.grid.step_size
+        structure = EcosSimulationStructure()
+        structure.add_model("controller", paths["controller"])
+        structure.add_model("plant", paths["plant"])
+        for signal in ("X", "Xdot", "F"):
+            for i in (1, 2, 3):
+                structure.make_real_connection(f"plant::{signal}[{i}]", f"controller::{signal}[{i}]")
+        for i in (1, 2, 3):
+            structure.make_real_connection(f"controller::T[{i}]", f"plant::T[{i}]")
+        parameters = {f"controller::{k}": v for k, v in controller_parameters(scenario, True).items()
+                      if v != ""}
+        parameters.update({f"plant::{k}": v for k, v in
+                           plant_parameters(scenario, scenario.contact_heights()[0]).items()})
+        structure.add_parameter_set("trial", parameters)
+        self.structure = structure
+        self.sim = EcosSimulation(structure=structure, step_size=h)
+        self.fresh = True
+
+    def __call__(self) -> float:
+        sim = self.sim
+        start = time.perf_counter()
+        if not self.fresh:
+            sim.reset()
+        self.fresh = False
+        sim.init(parameter_set="trial")
+        sim.step(self.samples)
+        return time.perf_counter() - start
+
+    def close(self):
+        try:
+            self.sim.terminate()
+        finally:
+            self.sim.free()
+            self.structure.free()
+
+
+def bench_trials(scenario, paths, reps: int, which: set) -> dict:
+    """Benchmarks 1-3, interleaved, one warm-up run each."""
+    runners = []
+    if 1 in which:
+        runners.append(FmuTrial(scenario, paths))
+    if 2 in which:
+        runners.append(InProcessTrial(scenario))
+    if 3 in which:
+        runners.append(EcosTrial(scenario, paths))
+    times = {r.name: [] for r in runners}
+    try:
+        for r in runners:      # warm-up: imports, first instantiation, caches
+            r()
+        for _ in range(reps):
+            for r in runners:
+                times[r.name].append(r())
+    finally:
+        for r in runners:
+            r.close()
+    out = {name: {"median_s": _median(t), "min_s": min(t), "max_s": max(t), "runs_s": t}
+           for name, t in times.items()}
+    if "fmu" in out and "in-process" in out:
+        out["ratio_fmu_over_in_process"] = out["fmu"]["median_s"] / out["in-process"]["median_s"]
+    if "fmu" in out and "ecospy" in out:
+        out["ratio_fmu_over_ecospy"] = out["fmu"]["median_s"] / out["ecospy"]["median_s"]
+    return out
+
+
+# -- 4: lic run end to end -------------------------------------------------------------------
+def bench_lic_run(build_dir: Path, reps: int, trials: int = 30) -> dict:
+    """Benchmark 4: ``lic run --trials 30`` in a fresh process each time."""
+    lic = Path(sys.executable).with_name("lic")
+    command = [str(lic)] if lic.exists() else [sys.executable, "-m", "lic.cli"]
+    walls, peaks = [], []
+    for _ in range(reps):
+        with tempfile.TemporaryDirectory(prefix="lic-bench-run-") as out:
+            args = command + ["run", "--trials", str(trials), "--no-progress",
+                              "--build-dir", str(build_dir), "--out", str(Path(out) / "results")]
+            start = time.perf_counter()
+            proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                    cwd=ROOT)
+            _, status, usage = os.wait4(proc.pid, 0)
+            wall = time.perf_counter() - start
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            err = proc.stderr.read().decode(errors="replace")
+            proc.stderr.close()
+            if proc.returncode != 0:
+                raise RuntimeError(f"lic run failed ({proc.returncode}): {err[-2000:]}")
+            walls.append(wall)
+            peaks.append(usage.ru_maxrss / 1024.0)  # kB -> MB on Linux
+    return {"command": " ".join(["lic"] + args[len(command):-2]), "trials": trials,
+            "wall_median_s": _median(walls), "wall_runs_s": walls,
+            "peak_mb_median": _median(peaks), "peak_mb_max": max(peaks), "peak_mb_runs": peaks}
+
+
+# -- 5: profile summary ---------------------------------------------------------------------
+CATEGORIES = ("plant arithmetic", "controller arithmetic", "FMI calls (ctypes + pythonfmu C++)",
+              "pythonfmu + adapters (Python)", "master loop", "other")
+
+
+def _category(filename: str, funcname: str) -> str | None:
+    f = filename.replace("\\", "/")
+    if "/scara_plant/" in f:
+        return "plant arithmetic"
+    if "/lic_controller/" in f:
+        return "controller arithmetic"
+    if funcname.startswith("fmi2") and f.endswith("benchmarks/run.py"):
+        return "FMI calls (ctypes + pythonfmu C++)"
+    if "/pythonfmu/" in f or "/fmu_common/" in f or f.endswith(("/LearningImpedanceController.py",
+                                                                 "/ScaraPlant.py")):
+        return "pythonfmu + adapters (Python)"
+    if f.endswith(("lic/master.py", "lic/trial.py")):
+        return "master loop"
+    return None
+
+
+def _profile_shares(stats: pstats.Stats) -> dict:
+    """Each function's own time, attributed to a category; a function without one (a numpy
+    or built-in function) is charged to its callers' categories in proportion to the calls."""
+    raw = stats.stats
+    memo: dict = {}
+
+    def shares(func, depth=0):
+        if func in memo:
+            return memo[func]
+        filename, _, funcname = func
+        cat = _category(filename, funcname)
+        if cat is not None:
+            result = {cat: 1.0}
+        elif depth > 20:
+            result = {"other": 1.0}
+        else:
+            callers = raw[func][4]
+            total = sum(v[2] for v in callers.values()) or sum(v[1] for v in callers.values())
+            result = {}
+            if not callers or total == 0:
+                result = {"other": 1.0}
+            else:
+                for caller, v in callers.items():
+                    weight = (v[2] if sum(x[2] for x in callers.values()) else v[1]) / total
+                    for c, s in shares(caller, depth + 1).items():
+                        result[c] = result.get(c, 0.0) + weight * s
+        memo[func] = result
+        return result
+
+    seconds = {c: 0.0 for c in CATEGORIES}
+    for func, (_, _, tottime, _, _) in raw.items():
+        for c, s in shares(func).items():
+            seconds[c] += tottime * s
+    return seconds
+
+
+class _Timed:
+    """A named Python wrapper around a ctypes FMI function, so that cProfile charges the time
+    spent in ctypes and pythonfmu's C++ wrapper (minus the Python callbacks) to it."""
+
+    @staticmethod
+    def wrap(function, name: str):
+        namespace = {"f": function}
+        exec(compile(f"def {name}(*args):\n    return f(*args)\n", __file__, "exec"), namespace)
+        return namespace[name]
+
+
+def bench_profile(scenario, paths) -> dict:
+    """Benchmark 5: one FMU trial under cProfile, summed by category."""
+    from lic.master import CoSimulation
+    cosim = CoSimulation(paths["controller"], paths["plant"],
+                         controller_name=f"bench-profile-{os.getpid()}", algorithm=scenario.master)
+    try:
+        heights = scenario.contact_heights()
+        cosim.run_trial(scenario, 0, heights[0])   # warm-up
+        for fmu in (cosim.controller, cosim.plant):
+            for attr in ("_get_real", "_set_real", "_do_step"):
+                name = {"_get_real": "fmi2GetReal", "_set_real": "fmi2SetReal",
+                        "_do_step": "fmi2DoStep"}[attr]
+                setattr(fmu, attr, _Timed.wrap(getattr(fmu, attr), name))
+        profiler = cProfile.Profile()
+        profiler.enable()
+        cosim.run_trial(scenario, 1, heights[1 % len(heights)])
+        profiler.disable()
+    finally:
+        cosim.close()
+    stats = pstats.Stats(profiler)
+    seconds = _profile_shares(stats)
+    total = sum(seconds.values())
+    top = sorted(((v[2], f"{Path(k[0]).name}:{k[1]}({k[2]})") for k, v in stats.stats.items()),
+                 reverse=True)[:12]
+    return {"profiled_trial_s": total,
+            "seconds": seconds,
+            "shares": {c: s / total for c, s in seconds.items()},
+            "top_functions": [{"function": name, "tottime_s": t} for t, name in top]}
+
+
+def bench_bare_call(reps: int, build_root: Path) -> dict:
+    """The cost of bare pythonfmu calls: an FMU whose ``doStep`` does nothing and whose
+    variables are plain list entries (``benchmarks/bare_fmu/BareSlave.py``)."""
+    from ctypes import c_double, c_uint
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+    from pythonfmu.builder import FmuBuilder
+
+    out = build_root / "bare"
+    out.mkdir(parents=True, exist_ok=True)
+    fmu = out / "BareSlave.fmu"
+    if not fmu.exists() or fmu.stat().st_mtime < BARE_FMU_SOURCE.stat().st_mtime:
+        fmu = Path(FmuBuilder.build_FMU(BARE_FMU_SOURCE, dest=out))
+    md = read_model_description(str(fmu))
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bare")
+    slave.instantiate()
+    slave.setupExperiment(startTime=0.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    f, comp = slave._functions, slave.component
+    get, set_, step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    number = 20000
+
+    def per_call(fn):
+        runs = []
+        for _ in range(max(reps, 3)):
+            start = time.perf_counter()
+            for _ in range(number):
+                fn()
+            runs.append((time.perf_counter() - start) / number)
+        return _median(runs)
+
+    result = {"doStep_us": per_call(lambda: step(comp, 0.0, 0.01, 1)) * 1e6}
+    for n in (0, 1, 3, 9):
+        outs = (c_uint * max(n, 1))(*[vr[f"y{i}"] for i in range(max(n, 1))])
+        ins = (c_uint * max(n, 1))(*[vr[f"u{i}"] for i in range(max(n, 1))])
+        values = (c_double * max(n, 1))()
+        result[f"getReal_{n}_us"] = per_call(lambda: get(comp, outs, n, values)) * 1e6
+        result[f"setReal_{n}_us"] = per_call(lambda: set_(comp, ins, n, values)) * 1e6
+    slave.terminate()
+    slave.freeInstance()
+    return result
+
+
+# -- report ------------------------------------------------------------------------------------
+def _fmt(x, digits=3):
+    return f"{x:.{digits}f}"
+
+
+def table(results: dict) -> str:
+    rows = [("benchmark", "median", "goal", "")]
+    tr = results.get("trials", {})
+    n = results.get("samples", 3600)
+
+    def ok(value, goal):
+        return "ok" if value <= goal else "MISSED"
+
+    if "fmu" in tr:
+        v = tr["fmu"]["median_s"]
+        rows.append((f"1  FMU trial, fmpy master ({n} steps)", f"{_fmt(v)} s", f"<= {GOALS['fmu_trial_s']} s",
+                     ok(v, GOALS["fmu_trial_s"])))
+    if "in-process" in tr:
+        rows.append((f"2  in-process trial, same cores", f"{_fmt(tr['in-process']['median_s'])} s", "", ""))
+    if "ratio_fmu_over_in_process" in tr:
+        v = tr["ratio_fmu_over_in_process"]
+        rows.append(("   ratio (1)/(2)", _fmt(v, 2), f"<= {GOALS['ratio_fmu_over_in_process']}",
+                     ok(v, GOALS["ratio_fmu_over_in_process"])))
+    if "ecospy" in tr:
+        rows.append((f"3  ecospy trial, same FMUs", f"{_fmt(tr['ecospy']['median_s'])} s", "", ""))
+    if "ratio_fmu_over_ecospy" in tr:
+        v = tr["ratio_fmu_over_ecospy"]
+        rows.append(("   ratio (1)/(3)", _fmt(v, 2), f"<= {GOALS['ratio_fmu_over_ecospy']}",
+                     ok(v, GOALS["ratio_fmu_over_ecospy"])))
+    run = results.get("lic_run")
+    if run:
+        v, m = run["wall_median_s"], run["peak_mb_max"]
+        rows.append((f"4  lic run, {run['trials']} trials, wall", f"{_fmt(v, 2)} s",
+                     f"< {GOALS['lic_run_30_wall_s']} s", ok(v, GOALS["lic_run_30_wall_s"])))
+        rows.append(("   lic run, peak memory (max RSS)", f"{m:.0f} MB", f"< {GOALS['lic_run_30_peak_mb']:.0f} MB",
+                     ok(m, GOALS["lic_run_30_peak_mb"])))
+    prof = results.get("profile")
+    if prof:
+        rows.append((f"5  profile of one FMU trial (cProfile, {_fmt(prof['profiled_trial_s'], 2)} s)", "share", "", ""))
+        for c in CATEGORIES:
+            if prof["seconds"][c] > 0:
+                rows.append((f"   {c}", f"{100 * prof['shares'][c]:.0f} %", "", ""))
+    bare = results.get("bare_call")
+    if bare:
+        rows.append(("   bare pythonfmu call: doStep / getReal(9) / setReal(9)",
+                     f"{bare['doStep_us']:.2f} / {bare['getReal_9_us']:.2f} / {bare['setReal_9_us']:.2f} us",
+                     "", ""))
+    widths = [max(len(r[i]) for r in rows) for i in range(4)]
+    lines = ["  ".join(r[i].ljust(widths[i]) for i in range(4)).rstrip() for r in rows]
+    lines.insert(1, "-" * len(lines[0]))
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--reps", type=int, default=5, help="repetitions of benchmarks 1-3 (default 5)")
+    parser.add_argument("--run-reps", type=int, default=3, help="repetitions of benchmark 4 (default 3)")
+    parser.add_argument("--only", default="1,2,3,4,5", help="comma-separated benchmarks to run")
+    parser.add_argument("--build-dir", default=str(ROOT / "build"), help="where the FMUs are (built if needed)")
+    parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    args = parser.parse_args(argv)
+    which = {int(x) for x in args.only.split(",") if x.strip()}
+
+    from lic.build import build_fmus
+    from lic.scenario import default_scenario
+
+    scenario = default_scenario()
+    build_dir = Path(args.build_dir)
+    paths = build_fmus(build_dir)
+    results = {"machine": {"python": sys.version.split()[0], "platform": platform.platform(),
+                           "cpus": os.cpu_count()},
+               "git": _git_commit(), "reps": args.reps, "samples": scenario.grid.samples,
+               "goals": GOALS}
+    if which & {1, 2, 3}:
+        results["trials"] = bench_trials(scenario, paths, args.reps, which)
+    if 4 in which:
+        results["lic_run"] = bench_lic_run(build_dir, args.run_reps)
+    if 5 in which:
+        results["profile"] = bench_profile(scenario, paths)
+        with tempfile.TemporaryDirectory(prefix="lic-bench-bare-") as tmp:
+            results["bare_call"] = bench_bare_call(args.reps, Path(tmp))
+    print(table(results))
+    if args.json:
+        Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
+        print(f"written: {args.json}")
+    return 0
+
+
+def _git_commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except Exception:
+        return ""
+
+
+if __name__ == "__main__":
+    sys.exit(main())
