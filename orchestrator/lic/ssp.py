@@ -1,0 +1,237 @@
+"""SSP 1.0 export of the controller + plant system (``lic export-ssp``).
+
+The ``.ssp`` file is a zip with
+
+* ``SystemStructure.ssd``: one system with the two FMUs as components (``controller``,
+  ``plant``), their connectors (inputs, outputs and parameters, with units) and the
+  connections of :mod:`lic.master` (plant ``X, Xdot, F`` -> controller, controller ``T`` ->
+  plant), the units, and a default experiment of one trial;
+* ``resources/LearningImpedanceController.fmu`` and ``resources/ScaraPlant.fmu``;
+* ``resources/controller.ssv`` and ``resources/plant.ssv``: the scenario's parameter set
+  (System Structure Parameter Values), one file per component, both named after the scenario,
+  so that an engine that selects parameter sets by name (ecos: ``init(parameter_set=...)``)
+  applies both with one name. The plant's ``environment.contact_height`` in it is that of the
+  first trial; the heights of all trials are listed in the SSD's annotation
+  ``org.lic.trials`` (an engine sets ``plant.environment.contact_height`` before each trial).
+
+The XML uses the prefixes ``ssd:``, ``ssc:``, ``ssv:`` of the standard's examples (ecos
+matches element names with these prefixes literally).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import tempfile
+import zipfile
+from xml.etree.ElementTree import Element, SubElement, fromstring, register_namespace, tostring
+
+from .master import controller_parameters, plant_parameters
+from .scenario import Scenario
+
+NS = {
+    "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+    "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+    "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+}
+for _prefix, _uri in NS.items():
+    register_namespace(_prefix, _uri)
+
+CONTROLLER = "controller"
+"""Component (instance) name of the controller; its learned profile is kept under it."""
+PLANT = "plant"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+TRIALS_ANNOTATION = "org.lic.trials"
+
+
+def _q(prefix: str, tag: str) -> str:
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _vec(name: str) -> list[str]:
+    return [f"{name}[{i}]" for i in (1, 2, 3)]
+
+
+def connections() -> list[tuple[str, str, str, str]]:
+    """The connections ``(start element, start connector, end element, end connector)``.
+
+    The same as :class:`lic.master.CoSimulation`: plant ``X, Xdot, F`` -> controller,
+    controller ``T`` -> plant.
+    """
+    out = [(PLANT, v, CONTROLLER, v) for name in ("X", "Xdot", "F") for v in _vec(name)]
+    out += [(CONTROLLER, v, PLANT, v) for v in _vec("T")]
+    return out
+
+
+def _read_model_description(fmu: Path):
+    from fmpy import read_model_description
+    return read_model_description(str(fmu))
+
+
+def _unit_elements(units: dict[str, dict]) -> Element:
+    """``ssd:Units`` from the FMUs' unit definitions (name -> base-unit exponents)."""
+    el = Element(_q("ssd", "Units"))
+    for name in sorted(units):
+        u = SubElement(el, _q("ssc", "Unit"), name=name)
+        SubElement(u, _q("ssc", "BaseUnit"), {k: str(v) for k, v in units[name].items()})
+    return el
+
+
+def _fmu_units(md) -> dict[str, dict]:
+    units = {}
+    for u in md.unitDefinitions:
+        b = u.baseUnit
+        exps = {k: getattr(b, k) for k in ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+                if b is not None and getattr(b, k, 0)}
+        units[u.name] = exps
+    return units
+
+
+_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
+
+
+def _component(name: str, source: str, md, ssv_source: str) -> Element:
+    comp = Element(_q("ssd", "Component"), name=name, type=FMU_TYPE, source=source,
+                   description=md.description or "")
+    conns = SubElement(comp, _q("ssd", "Connectors"))
+    for v in md.modelVariables:
+        if v.causality not in ("input", "output", "parameter"):
+            continue
+        c = SubElement(conns, _q("ssd", "Connector"), name=v.name, kind=v.causality,
+                       description=v.description or "")
+        attrs = {"unit": v.unit} if v.type == "Real" and v.unit else {}
+        SubElement(c, _q("ssc", _TYPES[v.type]), attrs)
+    bindings = SubElement(comp, _q("ssd", "ParameterBindings"))
+    SubElement(bindings, _q("ssd", "ParameterBinding"), source=ssv_source)
+    return comp
+
+
+def parameter_set_xml(name: str, values: dict, md) -> bytes:
+    """A ``.ssv`` document (``ssv:ParameterSet``) with ``values`` typed after ``md``.
+
+    Parameters
+    ----------
+    name : str
+        Name of the parameter set (the scenario's name).
+    values : dict
+        Variable name -> value.
+    md : fmpy ModelDescription
+        Of the component the set binds to (gives each value's FMI type and unit).
+    """
+    by_name = {v.name: v for v in md.modelVariables}
+    root = Element(_q("ssv", "ParameterSet"), version="1.0", name=name)
+    params = SubElement(root, _q("ssv", "Parameters"))
+    for key, value in values.items():
+        var = by_name[key]
+        p = SubElement(params, _q("ssv", "Parameter"), name=key)
+        if var.type == "Real":
+            attrs = {"value": repr(float(value))}
+            if var.unit:
+                attrs["unit"] = var.unit
+            SubElement(p, _q("ssv", "Real"), attrs)
+        elif var.type == "Integer":
+            SubElement(p, _q("ssv", "Integer"), value=str(int(value)))
+        elif var.type == "Boolean":
+            SubElement(p, _q("ssv", "Boolean"), value="true" if value else "false")
+        else:
+            SubElement(p, _q("ssv", "String"), value=str(value))
+    return _document(root)
+
+
+def _document(root: Element) -> bytes:
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8",
+                                                                   xml_declaration=False)
+
+
+def system_structure_xml(scenario: Scenario, controller_md, plant_md,
+                         controller_source: str, plant_source: str) -> bytes:
+    """``SystemStructure.ssd`` of the controller + plant system for ``scenario``."""
+    root = Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=scenario.name,
+                   generationTool="lic export-ssp")
+    system = SubElement(root, _q("ssd", "System"), name=scenario.name,
+                        description="learning impedance controller (Cheah & Wang) and SCARA plant")
+    elements = SubElement(system, _q("ssd", "Elements"))
+    elements.append(_component(CONTROLLER, controller_source, controller_md,
+                               "resources/controller.ssv"))
+    elements.append(_component(PLANT, plant_source, plant_md, "resources/plant.ssv"))
+    conns = SubElement(system, _q("ssd", "Connections"))
+    for a, ac, b, bc in connections():
+        SubElement(conns, _q("ssd", "Connection"), startElement=a, startConnector=ac,
+                   endElement=b, endConnector=bc)
+    units = _fmu_units(controller_md)
+    units.update(_fmu_units(plant_md))
+    root.append(_unit_elements(units))
+    SubElement(root, _q("ssd", "DefaultExperiment"), startTime="0.0",
+               stopTime=repr(scenario.grid.duration))
+    annotations = SubElement(root, _q("ssd", "Annotations"))
+    ann = SubElement(annotations, _q("ssc", "Annotation"), type=TRIALS_ANNOTATION)
+    trials = SubElement(ann, "Trials", stepSize=repr(scenario.grid.step_size),
+                        samples=str(scenario.grid.samples), count=str(scenario.trials),
+                        algorithm=scenario.master)
+    for k, height in enumerate(scenario.contact_heights()):
+        SubElement(trials, "Trial", index=str(k), contactHeight=repr(float(height)))
+    return _document(root)
+
+
+def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = None,
+               build_dir: str | os.PathLike = "build", memory_file: str = "",
+               learning: bool | None = None) -> Path:
+    """Write the ``.ssp`` of the controller + plant system for ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Gives the parameter sets (the first trial's contact height) and the default experiment.
+    out : path
+        The ``.ssp`` file to write (atomically: temporary file, then rename).
+    fmus : dict, optional
+        ``{"controller": path, "plant": path}``; default: :func:`lic.build.build_fmus`.
+    build_dir : path
+        Where the FMUs are built when ``fmus`` is not given.
+    memory_file : str
+        Value of the controller's ``memory_file`` parameter in the set ("" for none).
+    learning : bool, optional
+        Value of the controller's ``learning`` parameter (default: the scenario's).
+
+    Returns
+    -------
+    Path of the written file.
+    """
+    if fmus is None:
+        from .build import build_fmus
+        fmus = build_fmus(build_dir)
+    controller_fmu, plant_fmu = Path(fmus["controller"]), Path(fmus["plant"])
+    cmd, pmd = _read_model_description(controller_fmu), _read_model_description(plant_fmu)
+    learning = scenario.learning if learning is None else learning
+    c_src = f"resources/{controller_fmu.name}"
+    p_src = f"resources/{plant_fmu.name}"
+    ssd = system_structure_xml(scenario, cmd, pmd, c_src, p_src)
+    c_ssv = parameter_set_xml(scenario.name, controller_parameters(scenario, learning, memory_file), cmd)
+    p_ssv = parameter_set_xml(scenario.name,
+                              plant_parameters(scenario, float(scenario.contact_heights()[0])), pmd)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".ssp", dir=out.parent)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            zf.writestr("SystemStructure.ssd", ssd)
+            zf.write(controller_fmu, c_src)
+            zf.write(plant_fmu, p_src)
+            zf.writestr("resources/controller.ssv", c_ssv)
+            zf.writestr("resources/plant.ssv", p_ssv)
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return out
+
+
+def trial_schedule(ssp_path: str | os.PathLike) -> list[float]:
+    """Contact heights ``X_s`` of the trials recorded in an exported ``.ssp``."""
+    with zipfile.ZipFile(ssp_path) as zf:
+        root = fromstring(zf.read("SystemStructure.ssd"))
+    for ann in root.iter(_q("ssc", "Annotation")):
+        if ann.get("type") == TRIALS_ANNOTATION:
+            return [float(t.get("contactHeight")) for t in ann.iter("Trial")]
+    return []
