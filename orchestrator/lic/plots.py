@@ -56,30 +56,27 @@ def plot_results(out_dir) -> list[Path]:
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for data, k in ((first, k0), (last, k1)):
         ax.plot(data["time"], data["F"][:, 0], lw=1, label=f"trial {k}")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("contact force f1 [N]")
-    ax.set_title("Contact force (Fig. 11)")
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    path = out_dir / "contact_force.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    paths.append(path)
+    paths.append(_finish(fig, ax, out_dir / "contact_force.png", "time [s]", "contact force f1 [N]",
+                         "Contact force (Fig. 11)"))
 
     trials = [t["trial"] for t in summary["trials"]]
     rms = np.array([t["rms_impedance_error"] for t in summary["trials"]])
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, label in enumerate(("z1 [N]", "θ2 [N m]", "θ3 [N m]")):
         ax.semilogy(trials, rms[:, i], "o-", ms=3, label=label)
-    ax.set_xlabel("trial k")
-    ax.set_ylabel("RMS impedance error w_k")
-    ax.set_title("RMS impedance error (36) per trial")
+    paths.append(_finish(fig, ax, out_dir / "rms_impedance_error.png", "trial k",
+                         "RMS impedance error w_k", "RMS impedance error (36) per trial"))
+    return paths
+
+
+def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
+    """Label a one-axis figure, save it as PNG and close it."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    path = out_dir / "rms_impedance_error.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    paths.append(path)
-    return paths
+    return path
