@@ -77,3 +77,60 @@ def accelerations(p: ScaraParameters, env: EnvironmentParameters, q, qd, tau):
     r3 = tau[2] - s * th2d * th2d - friction(p, 2, th3d)
     det = m22 * m3a3 - m23 * m23
     return [zdd, (m3a3 * r2 - m23 * r3) / det, (m22 * r3 - m23 * r2) / det], f1
+
+
+def acceleration_function(p: ScaraParameters, env: EnvironmentParameters):
+    """The function of :func:`accelerations` on scalars, with the parameters folded in.
+
+    Returns
+    -------
+    callable
+        ``acc(z, z_dot, theta3, theta2_dot, theta3_dot, tau1, tau2, tau3)`` ->
+        ``(z̈1, θ̈2, θ̈3, f1)`` [m/s², rad/s², rad/s², N]. It does the same floating-point
+        operations in the same order as :func:`accelerations` (so the results are
+        identical); only the constant products are computed once.
+
+    Notes
+    -----
+    ``θ2`` does not enter (29)-(30), and the z axis is decoupled from ``θ2, θ3``.
+    """
+    mz = p.z_mass
+    mzg = mz * p.gravity
+    m3a3 = p.m3 * p.a3 * p.a3
+    m3a2a3 = p.m3 * p.a2 * p.a3
+    m22_0 = (p.m2 + p.m3) * p.a2 * p.a2 + m3a3
+    b1, b2, b3 = p.viscous_friction
+    c1, c2, c3 = p.coulomb_friction
+    vc = p.coulomb_velocity
+    ks, xs, ds = env.contact_stiffness, env.contact_height, env.contact_damping
+    contact = ks != 0.0
+    cos, sin, tanh = math.cos, math.sin, math.tanh
+
+    def acc(z, zd, th3, th2d, th3d, tau1, tau2, tau3):
+        f1 = 0.0
+        if contact:
+            depth = xs - z
+            if depth > 0.0:
+                f = ks * depth - ds * zd
+                if f > 0.0:
+                    f1 = f
+        fr1 = b1 * zd
+        if c1 != 0.0:
+            fr1 += c1 * tanh(zd / vc)
+        fr2 = b2 * th2d
+        if c2 != 0.0:
+            fr2 += c2 * tanh(th2d / vc)
+        fr3 = b3 * th3d
+        if c3 != 0.0:
+            fr3 += c3 * tanh(th3d / vc)
+        c = m3a2a3 * cos(th3)
+        s = m3a2a3 * sin(th3)
+        m22 = m22_0 + 2.0 * c
+        m23 = m3a3 + c
+        r2 = tau2 + s * (th3d * th3d + 2.0 * th2d * th3d) - fr2
+        r3 = tau3 - s * th2d * th2d - fr3
+        det = m22 * m3a3 - m23 * m23
+        return ((tau1 + f1 - mzg - fr1) / mz, (m3a3 * r2 - m23 * r3) / det,
+                (m22 * r3 - m23 * r2) / det, f1)
+
+    return acc

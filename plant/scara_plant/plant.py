@@ -5,10 +5,16 @@ has a kink where the tool meets the plane; a sub-step that crosses ``X_s`` is sp
 crossing (found by bisection on the sub-step) so that RK4 never integrates across the kink.
 With the default 8 sub-steps, halving the sub-step changes the trajectories by less than
 1e-6 relative (``tests/test_plant.py``).
+
+The arithmetic is scalar Python on six state variables (``z1, θ2, θ3`` and their rates) with
+the parameters folded into :func:`~scara_plant.dynamics.acceleration_function`; it does the
+same floating-point operations as :func:`~scara_plant.dynamics.accelerations` with RK4 on
+3-vectors, so the results are identical. The acceleration at a communication point (the
+output ``Ẍ``) is the first RK4 stage of the next sample and is computed once.
 """
 from __future__ import annotations
 
-from .dynamics import accelerations
+from .dynamics import acceleration_function, contact_force
 from .parameters import EnvironmentParameters, ScaraParameters
 
 
@@ -30,25 +36,30 @@ class ScaraPlant:
         self.reset(initial_position)
 
     def reset(self, initial_position) -> None:
+        self._acc = acceleration_function(self.robot, self.environment)
         self.q = [float(v) for v in initial_position]
         self.qd = [0.0, 0.0, 0.0]
         self.tau = [0.0, 0.0, 0.0]
         self._update_outputs()
 
     def _update_outputs(self) -> None:
-        self._qdd, f1 = accelerations(self.robot, self.environment, self.q, self.qd, self.tau)
-        self.force = [f1, 0.0, 0.0]
+        self.force = [contact_force(self.environment, self.q[0], self.qd[0]), 0.0, 0.0]
+        self._qdd = None  # computed when asked for (or by the next step)
 
     def set_torque(self, tau) -> None:
         """Apply ``τ`` from now on (zero-order hold until the next call) [N, N m, N m]."""
-        self.tau = [float(v) for v in tau]
-        self._qdd = None
+        tau = [float(v) for v in tau]
+        if tau != self.tau:
+            self._qdd = None
+        self.tau = tau
 
     @property
     def acceleration(self):
         """``Ẍ`` now, with the torque now applied (direct feedthrough of ``τ``)."""
         if self._qdd is None:
-            self._qdd, _ = accelerations(self.robot, self.environment, self.q, self.qd, self.tau)
+            q, qd, tau = self.q, self.qd, self.tau
+            zdd, th2dd, th3dd, _ = self._acc(q[0], qd[0], q[2], qd[1], qd[2], tau[0], tau[1], tau[2])
+            self._qdd = [zdd, th2dd, th3dd]
         return self._qdd
 
     @property
@@ -62,44 +73,64 @@ class ScaraPlant:
             self.set_torque(tau)
         n = self.robot.substeps
         dt = step_size / n
-        q, qd = self.q, self.qd
-        for _ in range(n):
-            q, qd = self._substep(q, qd, dt)
-        self.q, self.qd = q, qd
+        acc = self._acc
+        env = self.environment
+        contact, xs = env.contact_stiffness != 0.0, env.contact_height
+        u1, u2, u3 = self.tau
+        z, t2, t3 = self.q
+        zd, t2d, t3d = self.qd
+        a1z, a12, a13 = self.acceleration
+        for i in range(n):
+            if i:
+                a1z, a12, a13, _ = acc(z, zd, t3, t2d, t3d, u1, u2, u3)
+            z1, t21, t31, zd1, t2d1, t3d1 = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3,
+                                                  a1z, a12, a13, dt)
+            if contact and not (z - xs) * (z1 - xs) >= 0.0:
+                # the sub-step crosses the surface: integrate up to the crossing, then on
+                z1, t21, t31, zd1, t2d1, t3d1 = _split(acc, xs, z, t2, t3, zd, t2d, t3d,
+                                                        u1, u2, u3, a1z, a12, a13, dt)
+            z, t2, t3, zd, t2d, t3d = z1, t21, t31, zd1, t2d1, t3d1
+        self.q = [z, t2, t3]
+        self.qd = [zd, t2d, t3d]
         self._update_outputs()
 
-    def _substep(self, q, qd, dt):
-        q1, qd1 = _rk4(self.robot, self.environment, q, qd, self.tau, dt)
-        xs = self.environment.contact_height
-        if self.environment.contact_stiffness == 0.0 or (q[0] - xs) * (q1[0] - xs) >= 0.0:
-            return q1, qd1
-        # the sub-step crosses the surface: find the crossing and integrate up to it, then on
-        lo, hi = 0.0, dt
-        for _ in range(40):
-            mid = 0.5 * (lo + hi)
-            qm, _ = _rk4(self.robot, self.environment, q, qd, self.tau, mid)
-            if (q[0] - xs) * (qm[0] - xs) > 0.0:
-                lo = mid
-            else:
-                hi = mid
-        qc, qdc = _rk4(self.robot, self.environment, q, qd, self.tau, hi)
-        qc[0] = xs
-        return _rk4(self.robot, self.environment, qc, qdc, self.tau, dt - hi)
 
-
-def _rk4(p, env, q, qd, tau, dt):
-    a1, _ = accelerations(p, env, q, qd, tau)
+def _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
+    """One classical RK4 step of ``dt`` from ``(q, q̇)`` whose first stage ``q̈`` is given."""
     h2 = 0.5 * dt
-    q2 = [q[i] + h2 * qd[i] for i in range(3)]
-    v2 = [qd[i] + h2 * a1[i] for i in range(3)]
-    a2, _ = accelerations(p, env, q2, v2, tau)
-    q3 = [q[i] + h2 * v2[i] for i in range(3)]
-    v3 = [qd[i] + h2 * a2[i] for i in range(3)]
-    a3, _ = accelerations(p, env, q3, v3, tau)
-    q4 = [q[i] + dt * v3[i] for i in range(3)]
-    v4 = [qd[i] + dt * a3[i] for i in range(3)]
-    a4, _ = accelerations(p, env, q4, v4, tau)
+    v2z = zd + h2 * a1z
+    v22 = t2d + h2 * a12
+    v23 = t3d + h2 * a13
+    a2z, a22, a23, _ = acc(z + h2 * zd, v2z, t3 + h2 * t3d, v22, v23, u1, u2, u3)
+    v3z = zd + h2 * a2z
+    v32 = t2d + h2 * a22
+    v33 = t3d + h2 * a23
+    a3z, a32, a33, _ = acc(z + h2 * v2z, v3z, t3 + h2 * v23, v32, v33, u1, u2, u3)
+    v4z = zd + dt * a3z
+    v42 = t2d + dt * a32
+    v43 = t3d + dt * a33
+    a4z, a42, a43, _ = acc(z + dt * v3z, v4z, t3 + dt * v33, v42, v43, u1, u2, u3)
     d6 = dt / 6.0
-    qn = [q[i] + d6 * (qd[i] + 2.0 * v2[i] + 2.0 * v3[i] + v4[i]) for i in range(3)]
-    vn = [qd[i] + d6 * (a1[i] + 2.0 * a2[i] + 2.0 * a3[i] + a4[i]) for i in range(3)]
-    return qn, vn
+    return (z + d6 * (zd + 2.0 * v2z + 2.0 * v3z + v4z),
+            t2 + d6 * (t2d + 2.0 * v22 + 2.0 * v32 + v42),
+            t3 + d6 * (t3d + 2.0 * v23 + 2.0 * v33 + v43),
+            zd + d6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z),
+            t2d + d6 * (a12 + 2.0 * a22 + 2.0 * a32 + a42),
+            t3d + d6 * (a13 + 2.0 * a23 + 2.0 * a33 + a43))
+
+
+def _split(acc, xs, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
+    """A sub-step that crosses ``X_s``: the crossing time by bisection (40 halvings), RK4 up
+    to it with ``z1 = X_s`` there, then RK4 over the rest of the sub-step."""
+    lo, hi = 0.0, dt
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        zm = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, mid)[0]
+        if (z - xs) * (zm - xs) > 0.0:
+            lo = mid
+        else:
+            hi = mid
+    _, t2c, t3c, zdc, t2dc, t3dc = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3,
+                                        a1z, a12, a13, hi)
+    b1z, b12, b13, _ = acc(xs, zdc, t3c, t2dc, t3dc, u1, u2, u3)
+    return _rk4(acc, xs, t2c, t3c, zdc, t2dc, t3dc, u1, u2, u3, b1z, b12, b13, dt - hi)
