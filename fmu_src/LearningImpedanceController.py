@@ -5,8 +5,6 @@ The learned profile lives in the core's process-wide ``MemoryStore`` keyed by th
 name, so it survives ``fmi2Reset`` (which makes pythonfmu build a new object of this class)
 and ``fmi2FreeInstance`` + ``fmi2Instantiate``; with ``memory_file`` it survives the process.
 """
-import math
-
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
@@ -25,6 +23,7 @@ _FORCE = ("N", "N.m", "N.m")
 _REFERENCE_FIELDS = ("z_start", "z_depth", "z_down_time", "z_up_time", "theta2_start",
                      "theta2_end", "theta3_start", "theta3_end", "theta_move_time")
 _REFERENCE_UNITS = ("m", "m", "s", "s", "rad", "rad", "rad", "rad", "s")
+_STEP_TOLERANCE = 0.5e-9  # s: half the resolution of an integer-nanosecond clock
 
 
 class LearningImpedanceController(Fmi2Slave):
@@ -136,7 +135,9 @@ class LearningImpedanceController(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         core = self.core
-        if not math.isclose(step_size, core.grid.step_size, rel_tol=1e-9, abs_tol=0.0):
+        # one sample per doStep; an engine whose clock counts integer nanoseconds (libcosim)
+        # rounds h to the nearest ns, which is accepted as the same sample
+        if abs(step_size - core.grid.step_size) > _STEP_TOLERANCE:
             self.log(f"doStep: communication step {step_size!r} s differs from the parameter "
                      f"step_size = {core.grid.step_size!r} s", Fmi2Status.error)
             return False
