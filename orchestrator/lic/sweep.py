@@ -58,7 +58,6 @@ import tempfile
 import threading
 import time
 import tomllib
-import traceback
 
 import numpy as np
 
@@ -583,6 +582,7 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
             raise _Diverged(f"diverged at trial {metrics['trial']}: RMS impedance error "
                             f"{w.tolist()} is not finite or exceeds divergence_bound = {bound:g}")
 
+    scenario = None
     try:
         scenario = scenario_from_dict(run.data)
         build_dir = worker_fmus(options.get("build_dir")) if engine == "fmu" else "build"
@@ -593,21 +593,23 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
                          keep_records=False, controller_name=name, on_trial=on_trial)
         finally:
             default_store.forget(name)
-        if options.get("analyze"):
-            row.update(analysis_columns(scenario))
     except _Diverged as exc:
         row.update(status="diverged", error=str(exc))
     except Exception as exc:  # noqa: BLE001 - every failure becomes a row
-        message = f"{type(exc).__name__}: {exc}".strip()
+        message = _one_line(f"{type(exc).__name__}: {exc}")
         diverged = "finite" in message.lower() and bool(rms)
-        row.update(status="diverged" if diverged else "error", error=message.splitlines()[0]
-                   if not diverged else message.replace("\n", " | "))
-        row["traceback"] = traceback.format_exc(limit=8)
+        row.update(status="diverged" if diverged else "error", error=message)
     row.update(run_outcome(np.array(rms) if rms else np.zeros((0, 3)), bound))
     if row["status"] == "diverged":
         row["diverged"] = True
     row["wall_time_s"] = time.perf_counter() - start
+    if options.get("analyze") and scenario is not None:
+        row.update(analysis_columns(scenario))
     return row
+
+
+def _one_line(text: str, limit: int = 1000) -> str:
+    return " | ".join(line.strip() for line in text.splitlines() if line.strip())[:limit]
 
 
 def _worker_name() -> str:
@@ -618,33 +620,41 @@ def _worker_name() -> str:
         return f"pid-{os.getpid()}"
 
 
-def analysis_columns(scenario) -> dict:
-    """Columns of :mod:`lic.analysis` for a scenario, prefixed ``analysis.``.
+ANALYSIS_FIELDS = ("spectral_radius", "lifted_norm", "monotonic_bound", "transient_growth",
+                   "transient_peak_trial", "verdict", "closed_loop_stable")
+"""Entries of :func:`lic.analysis.analyze` per joint and mode that become table columns."""
 
-    Empty when that module does not exist. The module's first function among
-    ``sweep_columns``, ``analyze_scenario``, ``analyze``, ``predict_convergence`` is called
-    with the scenario; numbers become columns, per-joint triples become ``_z1/_theta2/_theta3``
-    columns, anything else its text. A failing analysis gives an ``analysis.error`` column.
+
+def analysis_columns(scenario) -> dict:
+    """Predicted convergence from :mod:`lic.analysis`, as columns prefixed ``analysis.``.
+
+    Empty when that module does not exist. With :func:`lic.analysis.analyze` the columns
+    are ``analysis.<joint>.<mode>.<field>`` for the fields of :data:`ANALYSIS_FIELDS`
+    (``joint`` in z1, theta2, theta3; ``mode`` free or contact), computed for the scenario's
+    number of trials, so that they stand beside the observed ``max_growth_*`` and
+    ``converged_trial_*``. A failing analysis gives an ``analysis.error`` column.
     """
+    import importlib
     try:
-        import importlib
         analysis = importlib.import_module("lic.analysis")
     except ModuleNotFoundError as exc:
-        if exc.name in ("lic.analysis",):
+        if exc.name == "lic.analysis":
             return {}
         raise
-    for name in ("sweep_columns", "analyze_scenario", "analyze", "predict_convergence"):
-        fn = getattr(analysis, name, None)
-        if callable(fn):
-            break
-    else:
-        return {"analysis.error": "lic.analysis has none of sweep_columns, analyze_scenario, "
-                                  "analyze, predict_convergence"}
     try:
-        result = fn(scenario)
-    except Exception as exc:  # noqa: BLE001
+        if callable(getattr(analysis, "sweep_columns", None)):
+            return {f"analysis.{k}": v
+                    for k, v in _flatten_result(analysis.sweep_columns(scenario)).items()}
+        report = analysis.analyze(scenario, trials=scenario.trials)
+    except Exception as exc:  # noqa: BLE001 - the run's own outcome is kept
         return {"analysis.error": f"{type(exc).__name__}: {exc}"}
-    return {f"analysis.{k}": v for k, v in _flatten_result(result).items()}
+    out = {}
+    for joint, modes in report.get("joints", {}).items():
+        for mode, entry in modes.items():
+            for name in ANALYSIS_FIELDS:
+                if name in entry:
+                    out[f"analysis.{joint}.{mode}.{name}"] = _cell(entry[name])
+    return out
 
 
 def _flatten_result(result, prefix: str = "") -> dict:
@@ -699,7 +709,7 @@ def error_row(run: PlannedRun, message: str) -> dict:
 def _row_for_table(run: PlannedRun, result: dict) -> dict:
     row = {"run_id": run.run_id, "index": run.index}
     row.update({key: _cell(value) for key, value in run.values.items()})
-    row.update({k: v for k, v in result.items() if k not in ("run_id", "index", "traceback")})
+    row.update({k: v for k, v in result.items() if k not in ("run_id", "index")})
     row["overrides"] = json.dumps(run.values, sort_keys=True)
     return row
 
@@ -790,17 +800,38 @@ class SweepResult:
 
 def local_cluster(workers: int | None = None, **kwargs):
     """A :class:`distributed.LocalCluster` of ``workers`` single-threaded worker processes
-    on loopback (default: one per CPU). A crashed worker's run is not retried."""
+    on loopback (default: one per CPU), its dashboard on a free port. A run whose worker
+    crashes is not retried (``allowed-failures = 0``): it is recorded as failed."""
     import logging
 
     import dask
     from distributed import LocalCluster
     n = workers or os.cpu_count() or 1
     options = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                   dashboard_address=None, silence_logs=logging.ERROR)
+                   dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     options.update(kwargs)
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
         return LocalCluster(**options)
+
+
+def _ignore_interrupt_plugin():
+    """A worker plugin that makes the local cluster's worker processes ignore SIGINT.
+
+    Ctrl-C reaches the whole process group; only the client should react (cancel the pending
+    runs, keep the table, close the cluster), not every worker with a traceback.
+    """
+    from distributed import WorkerPlugin
+
+    class IgnoreInterrupt(WorkerPlugin):
+        name = "lic-ignore-sigint"
+
+        def setup(self, worker):
+            import signal
+            import threading
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreInterrupt()
 
 
 def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
@@ -913,10 +944,13 @@ def _execute(pending, rows, options, out_dir, parameters, result, total, *, work
         else:
             cluster = local_cluster(workers)
             client = own_client = Client(cluster)
+            client.register_plugin(_ignore_interrupt_plugin())
     token = f"{os.getpid()}-{time.monotonic_ns()}"
     by_key, futures = {}, []
     bar = tqdm(total=total, initial=total - len(pending), unit="run", desc="sweep",
                disable=not progress)
+    if progress and getattr(client, "dashboard_link", None):
+        tqdm.write(f"dask dashboard: {client.dashboard_link}")
     try:
         for run in pending:
             future = client.submit(execute_run, run, options, key=f"lic-run-{run.run_id}-{token}",
@@ -930,7 +964,7 @@ def _execute(pending, rows, options, out_dir, parameters, result, total, *, work
                 outcome = future.result()
             else:
                 exc = future.exception()
-                outcome = error_row(run, f"{type(exc).__name__}: {exc}".splitlines()[0])
+                outcome = error_row(run, _one_line(f"{type(exc).__name__}: {exc}"))
             future.release()
             rows[run.run_id] = _row_for_table(run, outcome)
             result.executed.append(run.run_id)

@@ -1,6 +1,8 @@
 """``lic sweep``: a parameter sweep of whole learning runs on a Dask cluster."""
 from __future__ import annotations
 
+import sys
+
 
 def register(sub):
     p = sub.add_parser(
@@ -39,10 +41,15 @@ def run(args) -> int:
     where = args.scheduler or f"a local cluster of {args.workers or 'one per CPU'} worker(s)"
     print(f"sweep {spec.name}: {len(plan_runs(spec))} runs over {', '.join(spec.parameters)} "
           f"on {where} -> {out}")
-    result = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
-                       keep_runs=args.keep_runs, analyze=args.analyze,
-                       progress=not args.no_progress, build_dir=args.build_dir,
-                       engine=args.engine)
+    try:
+        result = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
+                           keep_runs=args.keep_runs, analyze=args.analyze,
+                           progress=not args.no_progress, build_dir=args.build_dir,
+                           engine=args.engine)
+    except KeyboardInterrupt:
+        print(f"lic sweep: the finished runs are in {out}/sweep.parquet; run the same command "
+              "again to resume", file=sys.stderr)
+        raise
     table = result.table
     print(f"{len(result.executed)} run(s) executed, {len(result.skipped)} resumed; "
           f"{result.failed} of {len(table)} not ok")
