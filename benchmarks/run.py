@@ -288,8 +288,8 @@ def bench_profile(scenario, paths) -> dict:
         heights = scenario.contact_heights()
         cosim.run_trial(scenario, 0, heights[0])   # warm-up
         for fmu in (cosim.controller, cosim.plant):
-            for attr in ("_get_real", "_set_real", "_do_step"):
-                name = {"_get_real": "fmi2GetReal", "_set_real": "fmi2SetReal",
+            for attr in ("_get_real_p", "_set_real_p", "_do_step"):
+                name = {"_get_real_p": "fmi2GetReal", "_set_real_p": "fmi2SetReal",
                         "_do_step": "fmi2DoStep"}[attr]
                 setattr(fmu, attr, _Timed.wrap(getattr(fmu, attr), name))
         profiler = cProfile.Profile()

@@ -16,7 +16,7 @@ directly with preallocated buffers, and checks every status.
 """
 from __future__ import annotations
 
-from ctypes import byref, c_double, c_uint
+from ctypes import addressof, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 import time
 
 import numpy as np
@@ -92,13 +92,28 @@ class _Fmu:
         self.component = self.slave.component
         f = self.slave._functions
         self._get_real, self._set_real, self._do_step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
+        # the same two functions taking plain addresses, for the hot loop (values go straight
+        # into and out of the trial's record buffer)
+        self._get_real_p, self._set_real_p = (self._pointer_function(name)
+                                              for name in ("fmi2GetReal", "fmi2SetReal"))
         self.fresh = True
+
+    def _pointer_function(self, name: str):
+        function = self.slave.dll[name]  # a new function object: fmpy's keeps its argtypes
+        function.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p]
+        function.restype = c_int
+        return function
 
     def buffer(self, names):
         """``(vr_array, value_array, n)`` for fast get/set of these Real variables."""
         vrs = _vrs(self.md, names)
         n = len(vrs)
         return (c_uint * n)(*vrs), (c_double * n)(), n
+
+    def references(self, names):
+        """``(address, n, keep)``: the value references of these variables as a C array."""
+        vrs = (c_uint * len(names))(*_vrs(self.md, names))
+        return addressof(vrs), len(names), vrs
 
     def get(self, buf):
         vr, values, n = buf
@@ -200,6 +215,13 @@ def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
     return p
 
 
+# columns of the per-trial record buffer, and byte offsets within a row
+_COLUMNS = {"X": 0, "Xdot": 3, "F": 6, "T": 9, "z": 12, "m": 15, "Xddot": 18}
+_WIDTH = 21
+_T = 9 * 8
+_XDDOT = 18 * 8
+
+
 class CoSimulation:
     """Controller and plant FMUs connected, run trial after trial.
 
@@ -248,39 +270,159 @@ class CoSimulation:
         p.start(plant_parameters(scenario, contact_height), grid.duration)
         rec = TrialRecord.empty(trial, n, h, contact_height)
         noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
-        X, Xd, Xdd, F, T, Z, M = rec.X, rec.Xdot, rec.Xddot, rec.F, rec.T, rec.z, rec.m
-        plant_out, plant_acc, plant_in = self._plant_out, self._plant_acc, self._plant_in
-        ctrl_in, ctrl_out = self._ctrl_in, self._ctrl_out
-        jacobi = self.algorithm == "jacobi"
-        torque = [0.0, 0.0, 0.0]
+        buf = np.zeros((n, _WIDTH))
         start = time.perf_counter()
-        for j in range(n):
-            t = j * h
-            y = p.get(plant_out)
-            X[j], Xd[j], F[j] = y[0:3], y[3:6], y[6:9]
-            if noise.active:
-                mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
-                c.set(ctrl_in, mx + mxd + mf)
-            else:
-                c.set(ctrl_in, y)
-            if jacobi:
-                p.set(plant_in, torque)          # T_{j-1}: exchanged at t_j, before the steps
-                Xdd[j] = p.get(plant_acc)[0:3]
-                c.step(t, h)
-                p.step(t, h)
-                u = c.get(ctrl_out)
-                torque = u[0:3]
-            else:
-                c.step(t, h)
-                u = c.get(ctrl_out)
-                p.set(plant_in, u)
-                Xdd[j] = p.get(plant_acc)[0:3]
-                p.step(t, h)
-            T[j], Z[j], M[j] = u[0:3], u[3:6], u[6:9]
+        if noise.active:
+            self._loop_with_noise(n, h, noise, buf)
+        elif self.algorithm == "jacobi":
+            self._loop_jacobi(n, h, buf)
+        else:
+            self._loop_gauss_seidel(n, h, buf)
         rec.wall_time_s = time.perf_counter() - start
+        for name, column in _COLUMNS.items():
+            getattr(rec, name)[:] = buf[:, column:column + 3]
         rec.completed = n == n_total
         rec.extra["controller_trial_index"] = c.get_integer("trial")
         return rec
+
+    # -- the stepping loops ----------------------------------------------------------------
+    # Row j of ``buf`` holds sample j: X, Xdot, F (plant outputs, also the controller's
+    # inputs), T, z, m (controller outputs; T is also the plant's input) and Xddot, in the
+    # order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and write the
+    # record in place and no value passes through Python objects.
+    def _refs(self):
+        c, p = self.controller, self.plant
+        if not hasattr(self, "_ref_cache"):
+            self._ref_cache = (p.references(_vec("X") + _vec("Xdot") + _vec("F")),
+                               c.references(_vec("X") + _vec("Xdot") + _vec("F")),
+                               c.references(_vec("T") + _vec("z") + _vec("m")),
+                               p.references(_vec("T")), p.references(_vec("Xddot")))
+        return self._ref_cache
+
+    def _loop_gauss_seidel(self, n, h, buf):
+        c, p = self.controller, self.plant
+        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
+        cc, pc = c.component, p.component
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
+        base, stride = buf.ctypes.data, buf.strides[0]
+        for j in range(n):
+            t = j * h
+            row = base + j * stride
+            status = p_get(pc, p_out, 9, row)
+            if status > 1:
+                p.fail("fmi2GetReal", status)
+            status = c_set(cc, c_in, 9, row)
+            if status > 1:
+                c.fail("fmi2SetReal", status)
+            status = c_step(cc, t, h, 1)
+            if status > 1:
+                c.fail(f"fmi2DoStep(t={t:.6g})", status)
+            status = c_get(cc, c_out, 9, row + _T)
+            if status > 1:
+                c.fail("fmi2GetReal", status)
+            status = p_set(pc, p_in, 3, row + _T)
+            if status > 1:
+                p.fail("fmi2SetReal", status)
+            status = p_get(pc, p_acc, 3, row + _XDDOT)
+            if status > 1:
+                p.fail("fmi2GetReal", status)
+            status = p_step(pc, t, h, 1)
+            if status > 1:
+                p.fail(f"fmi2DoStep(t={t:.6g})", status)
+
+    def _loop_jacobi(self, n, h, buf):
+        c, p = self.controller, self.plant
+        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
+        cc, pc = c.component, p.component
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
+        base, stride = buf.ctypes.data, buf.strides[0]
+        zero = (c_double * 3)()
+        previous_torque = addressof(zero)
+        for j in range(n):
+            t = j * h
+            row = base + j * stride
+            status = p_get(pc, p_out, 9, row)
+            if status > 1:
+                p.fail("fmi2GetReal", status)
+            status = c_set(cc, c_in, 9, row)
+            if status > 1:
+                c.fail("fmi2SetReal", status)
+            status = p_set(pc, p_in, 3, previous_torque)   # T_{j-1}: exchanged at t_j
+            if status > 1:
+                p.fail("fmi2SetReal", status)
+            status = p_get(pc, p_acc, 3, row + _XDDOT)
+            if status > 1:
+                p.fail("fmi2GetReal", status)
+            status = c_step(cc, t, h, 1)
+            if status > 1:
+                c.fail(f"fmi2DoStep(t={t:.6g})", status)
+            status = p_step(pc, t, h, 1)
+            if status > 1:
+                p.fail(f"fmi2DoStep(t={t:.6g})", status)
+            status = c_get(cc, c_out, 9, row + _T)
+            if status > 1:
+                c.fail("fmi2GetReal", status)
+            previous_torque = row + _T
+
+    def _loop_with_noise(self, n, h, noise, buf):
+        """Either algorithm with measurement noise on the controller's inputs."""
+        c, p = self.controller, self.plant
+        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
+        cc, pc = c.component, p.component
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
+        base, stride = buf.ctypes.data, buf.strides[0]
+        jacobi = self.algorithm == "jacobi"
+        measured = (c_double * 9)()
+        zero = (c_double * 3)()
+        previous_torque = addressof(zero)
+        for j in range(n):
+            t = j * h
+            row = base + j * stride
+            status = p_get(pc, p_out, 9, row)
+            if status > 1:
+                p.fail("fmi2GetReal", status)
+            y = buf[j, :9].tolist()
+            mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
+            measured[:] = mx + mxd + mf
+            status = c_set(cc, c_in, 9, addressof(measured))
+            if status > 1:
+                c.fail("fmi2SetReal", status)
+            if jacobi:
+                status = p_set(pc, p_in, 3, previous_torque)
+                if status > 1:
+                    p.fail("fmi2SetReal", status)
+                status = p_get(pc, p_acc, 3, row + _XDDOT)
+                if status > 1:
+                    p.fail("fmi2GetReal", status)
+                status = c_step(cc, t, h, 1)
+                if status > 1:
+                    c.fail(f"fmi2DoStep(t={t:.6g})", status)
+                status = p_step(pc, t, h, 1)
+                if status > 1:
+                    p.fail(f"fmi2DoStep(t={t:.6g})", status)
+                status = c_get(cc, c_out, 9, row + _T)
+                if status > 1:
+                    c.fail("fmi2GetReal", status)
+                previous_torque = row + _T
+            else:
+                status = c_step(cc, t, h, 1)
+                if status > 1:
+                    c.fail(f"fmi2DoStep(t={t:.6g})", status)
+                status = c_get(cc, c_out, 9, row + _T)
+                if status > 1:
+                    c.fail("fmi2GetReal", status)
+                status = p_set(pc, p_in, 3, row + _T)
+                if status > 1:
+                    p.fail("fmi2SetReal", status)
+                status = p_get(pc, p_acc, 3, row + _XDDOT)
+                if status > 1:
+                    p.fail("fmi2GetReal", status)
+                status = p_step(pc, t, h, 1)
+                if status > 1:
+                    p.fail(f"fmi2DoStep(t={t:.6g})", status)
 
     def close(self):
         self.controller.close()
