@@ -10,6 +10,7 @@ import hashlib
 import os
 from pathlib import Path
 import shutil
+import sys
 import tempfile
 
 from pythonfmu.builder import FmuBuilder
@@ -47,7 +48,23 @@ def _source_digest(source: FmuSource) -> str:
     for f in files:
         digest.update(str(f.relative_to(ROOT)).encode())
         digest.update(f.read_bytes())
+    import fmu_loader  # the FMU's platform binary (loader) is part of what is built
+    digest.update(fmu_loader.source_digest().encode())
+    digest.update(b"loader" if fmu_loader.find_compiler() else b"no compiler")
     return digest.hexdigest()
+
+
+def _embed_loader(fmu: Path) -> None:
+    """Replace pythonfmu's binary by the Python-finding loader (:mod:`fmu_loader`) so that
+    C/C++ FMI hosts can load the FMU; without a C compiler keep pythonfmu's binary (which
+    needs a Python host) and say so."""
+    import fmu_loader
+    if fmu_loader.find_compiler() is None:
+        print(f"lic build: no C compiler found: {fmu.name} keeps pythonfmu's binary and needs a "
+              "Python FMI host (fmpy, ...); install gcc and rebuild for C/C++ hosts "
+              "(docs/loader.md)", file=sys.stderr)
+        return
+    fmu_loader.embed_loader(fmu)
 
 
 def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bool = False) -> Path:
@@ -71,6 +88,7 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
         doc = source.documentation if source.documentation and source.documentation.exists() else None
         built = FmuBuilder.build_FMU(source.script, dest=tmp, project_files=project_files,
                                      documentation_folder=doc)
+        _embed_loader(Path(built))
         partial = out_dir / f".{source.name}.fmu.partial"
         shutil.copyfile(built, partial)
         os.replace(partial, fmu)
