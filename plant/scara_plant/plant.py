@@ -14,7 +14,7 @@ output ``Ẍ``) is the first RK4 stage of the next sample and is computed once.
 """
 from __future__ import annotations
 
-from .dynamics import acceleration_function, contact_force
+from .dynamics import contact_force, integration_functions
 from .parameters import EnvironmentParameters, ScaraParameters
 
 
@@ -36,7 +36,7 @@ class ScaraPlant:
         self.reset(initial_position)
 
     def reset(self, initial_position) -> None:
-        self._acc = acceleration_function(self.robot, self.environment)
+        self._acc, _, self._integrate = integration_functions(self.robot, self.environment)
         self.q = [float(v) for v in initial_position]
         self.qd = [0.0, 0.0, 0.0]
         self.tau = [0.0, 0.0, 0.0]
@@ -72,65 +72,13 @@ class ScaraPlant:
         if tau is not None:
             self.set_torque(tau)
         n = self.robot.substeps
-        dt = step_size / n
-        acc = self._acc
-        env = self.environment
-        contact, xs = env.contact_stiffness != 0.0, env.contact_height
         u1, u2, u3 = self.tau
         z, t2, t3 = self.q
         zd, t2d, t3d = self.qd
         a1z, a12, a13 = self.acceleration
-        for i in range(n):
-            if i:
-                a1z, a12, a13, _ = acc(z, zd, t3, t2d, t3d, u1, u2, u3)
-            z1, t21, t31, zd1, t2d1, t3d1 = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3,
-                                                  a1z, a12, a13, dt)
-            if contact and not (z - xs) * (z1 - xs) >= 0.0:
-                # the sub-step crosses the surface: integrate up to the crossing, then on
-                z1, t21, t31, zd1, t2d1, t3d1 = _split(acc, xs, z, t2, t3, zd, t2d, t3d,
-                                                        u1, u2, u3, a1z, a12, a13, dt)
-            z, t2, t3, zd, t2d, t3d = z1, t21, t31, zd1, t2d1, t3d1
+        z, t2, t3, zd, t2d, t3d = self._integrate(z, t2, t3, zd, t2d, t3d, u1, u2, u3,
+                                                  a1z, a12, a13, step_size / n, n)
         self.q = [z, t2, t3]
         self.qd = [zd, t2d, t3d]
         self._update_outputs()
 
-
-def _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
-    """One classical RK4 step of ``dt`` from ``(q, q̇)`` whose first stage ``q̈`` is given."""
-    h2 = 0.5 * dt
-    v2z = zd + h2 * a1z
-    v22 = t2d + h2 * a12
-    v23 = t3d + h2 * a13
-    a2z, a22, a23, _ = acc(z + h2 * zd, v2z, t3 + h2 * t3d, v22, v23, u1, u2, u3)
-    v3z = zd + h2 * a2z
-    v32 = t2d + h2 * a22
-    v33 = t3d + h2 * a23
-    a3z, a32, a33, _ = acc(z + h2 * v2z, v3z, t3 + h2 * v23, v32, v33, u1, u2, u3)
-    v4z = zd + dt * a3z
-    v42 = t2d + dt * a32
-    v43 = t3d + dt * a33
-    a4z, a42, a43, _ = acc(z + dt * v3z, v4z, t3 + dt * v33, v42, v43, u1, u2, u3)
-    d6 = dt / 6.0
-    return (z + d6 * (zd + 2.0 * v2z + 2.0 * v3z + v4z),
-            t2 + d6 * (t2d + 2.0 * v22 + 2.0 * v32 + v42),
-            t3 + d6 * (t3d + 2.0 * v23 + 2.0 * v33 + v43),
-            zd + d6 * (a1z + 2.0 * a2z + 2.0 * a3z + a4z),
-            t2d + d6 * (a12 + 2.0 * a22 + 2.0 * a32 + a42),
-            t3d + d6 * (a13 + 2.0 * a23 + 2.0 * a33 + a43))
-
-
-def _split(acc, xs, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
-    """A sub-step that crosses ``X_s``: the crossing time by bisection (40 halvings), RK4 up
-    to it with ``z1 = X_s`` there, then RK4 over the rest of the sub-step."""
-    lo, hi = 0.0, dt
-    for _ in range(40):
-        mid = 0.5 * (lo + hi)
-        zm = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, mid)[0]
-        if (z - xs) * (zm - xs) > 0.0:
-            lo = mid
-        else:
-            hi = mid
-    _, t2c, t3c, zdc, t2dc, t3dc = _rk4(acc, z, t2, t3, zd, t2d, t3d, u1, u2, u3,
-                                        a1z, a12, a13, hi)
-    b1z, b12, b13, _ = acc(xs, zdc, t3c, t2dc, t3dc, u1, u2, u3)
-    return _rk4(acc, xs, t2c, t3c, zdc, t2dc, t3dc, u1, u2, u3, b1z, b12, b13, dt - hi)
