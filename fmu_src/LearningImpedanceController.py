@@ -16,6 +16,7 @@ from lic_controller.memory import MemoryFileError
 from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
                                        paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
+from fmu_common import hot_path
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -108,6 +109,13 @@ class LearningImpedanceController(Fmi2Slave):
                    (lambda value, n=name: self.reference.__setitem__(n, value)),
                    causality="parameter", unit=unit,
                    description=f"built-in reference (33): {name}")
+        signals = ("X", "Xdot", "F", "X_d", "Xdot_d")
+        self._real_read, self._real_write = hot_path.vector_index(
+            self, outputs={n: n for n in signals + ("T", "z", "m")}, inputs={n: n for n in signals})
+
+    # the step's getReal/setReal without pythonfmu's per-variable dispatch (same values)
+    get_real = hot_path.get_real
+    set_real = hot_path.set_real
 
     def _setter(self, name):
         return lambda value: setattr(self, name, value)

@@ -11,6 +11,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from fmu_common import VariableTable, add_unit_definitions
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
+from fmu_common import hot_path
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -81,6 +82,17 @@ class ScaraPlant(Fmi2Slave):
                    causality="parameter", unit=unit, description=desc)
         v.real_vector("X0", lambda: self.X0, causality="parameter", units=_LENGTH,
                       description="initial position X{i}(0) of {axis}; the robot starts at rest")
+        self._real_read, self._real_write = hot_path.vector_index(
+            self, outputs={"X": "X", "Xdot": "Xdot", "F": "F", "T": "T", "Xddot": "_xddot"},
+            inputs={"T": "T"})
+
+    # the step's getReal/setReal without pythonfmu's per-variable dispatch (same values)
+    get_real = hot_path.get_real
+    set_real = hot_path.set_real
+
+    @property
+    def _xddot(self):
+        return self._acceleration()
 
     def to_xml(self, model_options=dict()):
         return add_unit_definitions(super().to_xml(model_options), self._variables.units)
@@ -116,7 +128,7 @@ class ScaraPlant(Fmi2Slave):
     def do_step(self, current_time, step_size):
         core = self.core
         tau = self.T
-        if not all(math.isfinite(t) for t in tau):
+        if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
             self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}", Fmi2Status.error)
             return False
         core.set_torque(tau)
