@@ -489,28 +489,33 @@ _WORKER_FMUS: dict = {}
 _WORKER_LOCK = threading.Lock()
 
 
-def worker_fmus(build_dir=None) -> Path:
-    """The folder of this worker process's FMUs, built on first use (then reused).
+def worker_fmus(shared_dir=None) -> Path:
+    """The folder of this worker process's FMUs, made on first use and then reused.
 
-    Parameters
-    ----------
-    build_dir : path, optional
-        A shared build folder; default: ``lic-fmus`` in the Dask worker's local directory
-        (or in the temporary folder outside a worker).
+    The folder is ``lic-fmus`` in the Dask worker's local directory (in the temporary folder
+    outside a worker). With ``shared_dir`` (FMUs the client built), the worker copies them
+    from there; otherwise it builds them (:func:`lic.build.build_fmus`). Each worker has its
+    own folder, so no two processes ever write the same FMU file.
     """
+    import shutil
+
     from .build import build_fmus
     with _WORKER_LOCK:
-        key = (os.getpid(), str(build_dir))
+        key = (os.getpid(), str(shared_dir))
         if key not in _WORKER_FMUS:
-            if build_dir is None:
-                try:
-                    from distributed import get_worker
-                    root = Path(get_worker().local_directory)
-                except (ImportError, ValueError):
-                    root = Path(tempfile.gettempdir()) / f"lic-worker-{os.getpid()}"
-                build_dir = root / "lic-fmus"
-            build_fmus(build_dir)
-            _WORKER_FMUS[key] = Path(build_dir)
+            try:
+                from distributed import get_worker
+                root = Path(get_worker().local_directory)
+            except (ImportError, ValueError):
+                root = Path(tempfile.gettempdir()) / f"lic-worker-{os.getpid()}"
+            local = root / "lic-fmus"
+            local.mkdir(parents=True, exist_ok=True)
+            if shared_dir is not None:
+                for file in Path(shared_dir).iterdir():
+                    if file.suffix in (".fmu", ".sha256") and file.is_file():
+                        shutil.copyfile(file, local / file.name)
+            build_fmus(local)  # nothing to do when the copies are up to date
+            _WORKER_FMUS[key] = local
         return _WORKER_FMUS[key]
 
 
@@ -861,7 +866,8 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
     progress : bool
         Progress bar over runs.
     build_dir : path, optional
-        Shared FMU build folder; default: each worker builds into its own local directory.
+        FMUs built here by the client (if needed) are copied to each worker (it must be
+        readable by the workers); default: each worker builds its own.
     engine : {"fmu", "in-process"}, optional
         Overrides the spec's engine.
 

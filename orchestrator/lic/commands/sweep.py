@@ -26,7 +26,8 @@ def register(sub):
     p.add_argument("--engine", choices=("fmu", "in-process"),
                    help="override the spec's engine (default: fmu)")
     p.add_argument("--build-dir", metavar="DIR",
-                   help="shared FMU build folder (default: each worker builds its own)")
+                   help="build the FMUs here once and copy them to each worker "
+                        "(default: each worker builds its own)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
