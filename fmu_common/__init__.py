@@ -6,5 +6,7 @@ structured names (``X[1]``), units with ``UnitDefinitions``, and descriptions.
 """
 from .variables import VariableTable, UNIT_DEFINITIONS
 from .model_description import add_unit_definitions
+from .state import restore_variables, variable_values, vector
 
-__all__ = ["VariableTable", "UNIT_DEFINITIONS", "add_unit_definitions"]
+__all__ = ["VariableTable", "UNIT_DEFINITIONS", "add_unit_definitions", "restore_variables",
+           "variable_values", "vector"]

@@ -10,7 +10,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
-from fmu_common import VariableTable, add_unit_definitions
+from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
 from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
 from lic_controller.memory import MemoryFileError
 from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
@@ -162,3 +162,29 @@ class LearningImpedanceController(Fmi2Slave):
         if core.completed:
             self.trial = core.trial_index + 1
         return True
+
+    # -- FMU state: canGetAndSetFMUstate, canSerializeFMUstate (JSON, see fmu_common.state) --
+    def _get_fmu_state(self):
+        """The variables' values and the core's state (compensator ``y``, sample index, the
+        trial's recorded ``z``, the learned profile in use and the trial counters)."""
+        core = None if self.core is None else self.core.get_state()
+        return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
+
+    def _set_fmu_state(self, state):
+        values = state["variables"]
+        restore_variables(self, values)
+        if state["core"] is None:
+            self.core = None
+        else:
+            if self.core is None:  # a new instance: build the core from the restored parameters
+                fresh = getattr(self, "fresh_start", False)
+                self.fresh_start = False  # restoring a state never starts the memory afresh
+                try:
+                    self.exit_initialization_mode()
+                finally:
+                    self.fresh_start = fresh
+            self.core.set_state(state["core"])
+        self.T, self.z, self.m = (vector(values, name) for name in ("T", "z", "m"))
+        self.trial = int(state["trial"])
+        if "saturated_samples" in values:
+            self.saturated_samples = int(values["saturated_samples"])

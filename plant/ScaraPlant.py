@@ -8,7 +8,7 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
-from fmu_common import VariableTable, add_unit_definitions
+from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
 from fmu_common import hot_path
@@ -135,3 +135,21 @@ class ScaraPlant(Fmi2Slave):
         core.step(step_size)
         self._publish()
         return True
+
+    # -- FMU state: canGetAndSetFMUstate, canSerializeFMUstate (JSON, see fmu_common.state) --
+    def _get_fmu_state(self):
+        """The variables' values and the core's state (``q, q̇``, held torque, outputs)."""
+        core = None if self.core is None else self.core.get_state()
+        return {"variables": variable_values(self), "core": core}
+
+    def _set_fmu_state(self, state):
+        values = state["variables"]
+        restore_variables(self, values)
+        if state["core"] is None:
+            self.core = None
+            self.X, self.Xdot, self.F = (vector(values, name) for name in ("X", "Xdot", "F"))
+            return
+        if self.core is None:  # a new instance: build the core from the restored parameters
+            self.exit_initialization_mode()
+        self.core.set_state(state["core"])
+        self._publish()

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 import zipfile
 
+import numpy as np
 import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
@@ -93,3 +94,139 @@ def test_controller_interface(fmus):
     assert by["T[1]"].unit == "N" and by["T[2]"].unit == "N.m"
     assert by["trial"].type == "Integer" and by["trial"].variability == "discrete"
     assert by["memory_file"].type == "String" and by["memory_file"].causality == "parameter"
+
+
+# -- FMU state ----------------------------------------------------------------------------
+class _Pair:
+    """Controller and plant in fmpy, Gauss-Seidel, for the state tests."""
+
+    def __init__(self, fmus, scenario, suffix):
+        from fmpy import extract
+        from fmpy.fmi2 import FMU2Slave
+        from lic_controller.memory import default_store
+
+        self.scenario, self.h = scenario, scenario.grid.step_size
+        self.units = {}
+        for role in ("controller", "plant"):
+            md = read_model_description(str(fmus[role]))
+            name = f"state-{role}-{suffix}"
+            default_store.forget(name)
+            fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmus[role])), instanceName=name,
+                            modelIdentifier=md.coSimulation.modelIdentifier)
+            fmu.instantiate()
+            self.units[role] = (fmu, {v.name: (v.valueReference, v.type) for v in md.modelVariables})
+        self.c, cv = self.units["controller"]
+        self.p, pv = self.units["plant"]
+        vec = [f"{s}[{i}]" for s in ("X", "Xdot", "F") for i in (1, 2, 3)]
+        self.c_in, self.p_out = [cv[n][0] for n in vec], [pv[n][0] for n in vec]
+        self.c_T = [cv[f"T[{i}]"][0] for i in (1, 2, 3)]
+        self.p_T = [pv[f"T[{i}]"][0] for i in (1, 2, 3)]
+        self.trial_vr = cv["trial"][0]
+
+    def start(self, reset=False):
+        from lic.master import controller_parameters, plant_parameters
+
+        for role, params in (("controller", controller_parameters(self.scenario, True)),
+                             ("plant", plant_parameters(self.scenario, -0.02))):
+            fmu, vrs = self.units[role]
+            if reset:
+                fmu.reset()
+            fmu.setupExperiment(startTime=0.0)
+            for name, value in params.items():
+                vr, kind = vrs[name]
+                if kind == "Real":
+                    fmu.setReal([vr], [float(value)])
+                elif kind == "Integer":
+                    fmu.setInteger([vr], [int(value)])
+                elif kind == "Boolean":
+                    fmu.setBoolean([vr], [bool(value)])
+                else:
+                    fmu.setString([vr], [str(value)])
+            fmu.enterInitializationMode()
+            fmu.exitInitializationMode()
+
+    def run(self, j0, j1):
+        """Samples j0..j1-1; returns rows (X[1..3], T[1..3])."""
+        out = []
+        for j in range(j0, j1):
+            self.c.setReal(self.c_in, self.p.getReal(self.p_out))
+            self.c.doStep(j * self.h, self.h)
+            torque = self.c.getReal(self.c_T)
+            self.p.setReal(self.p_T, torque)
+            self.p.doStep(j * self.h, self.h)
+            out.append(self.p.getReal(self.p_out[:3]) + torque)
+        return np.array(out)
+
+    def trial(self):
+        return self.c.getInteger([self.trial_vr])[0]
+
+    def close(self):
+        for fmu, _ in self.units.values():
+            fmu.terminate()
+            fmu.freeInstance()
+
+
+@pytest.fixture
+def short():
+    from lic.scenario import default_scenario
+    return default_scenario().with_overrides({"trial": {"samples": 600}})
+
+
+def test_state_flags_in_model_description(fmus):
+    for role in ("controller", "plant"):
+        cs = read_model_description(str(fmus[role])).coSimulation
+        assert cs.canGetAndSetFMUstate and cs.canSerializeFMUstate
+
+
+def test_state_set_back_repeats_the_rest_of_the_trial(fmus, short):
+    from lic_controller.memory import default_store
+
+    pair = _Pair(fmus, short, "repeat")
+    try:
+        pair.start()
+        pair.run(0, 600)                         # trial 0 learns m_1
+        pair.start(reset=True)
+        pair.run(0, 250)                         # mid-trial 1, on the learned profile m_1
+        states = pair.c.getFMUstate(), pair.p.getFMUstate()
+        first = pair.run(250, 600)
+        m2 = default_store.peek(pair.c.instanceName).feedforward.copy()
+        assert pair.trial() == 2
+        pair.c.setFMUstate(states[0])
+        pair.p.setFMUstate(states[1])
+        assert pair.trial() == 1                 # back before the end of trial 1
+        again = pair.run(250, 600)
+        np.testing.assert_array_equal(again, first)
+        np.testing.assert_array_equal(default_store.peek(pair.c.instanceName).feedforward, m2)
+        assert np.abs(m2).max() > 1.0
+        pair.c.freeFMUstate(states[0])
+        pair.p.freeFMUstate(states[1])
+    finally:
+        pair.close()
+
+
+def test_serialized_state_restores_in_a_new_instance(fmus, short):
+    import json
+
+    pair = _Pair(fmus, short, "source")
+    try:
+        pair.start()
+        pair.run(0, 600)
+        pair.start(reset=True)
+        pair.run(0, 300)
+        blobs = [fmu.serializeFMUstate(fmu.getFMUstate()) for fmu in (pair.c, pair.p)]
+        first = pair.run(300, 600)
+    finally:
+        pair.close()
+    doc = json.loads(bytes(blobs[0]).decode("utf-8"))      # JSON, not pickle
+    core = doc["core"]
+    assert core["sample"] == 300 and len(core["z_record"]) == 300
+    assert core["profile"]["trials"] == 1 and core["profile"]["updates"] == 1
+    assert len(core["y"]) == 3
+    other = _Pair(fmus, short, "target")                   # new instances, other names, not initialised
+    try:
+        for fmu, blob in zip((other.c, other.p), blobs):
+            fmu.setFMUstate(fmu.deSerializeFMUstate(blob))
+        np.testing.assert_array_equal(other.run(300, 600), first)
+        assert other.trial() == 2
+    finally:
+        other.close()

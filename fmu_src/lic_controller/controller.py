@@ -169,3 +169,74 @@ class LearningImpedanceController:
         """Reload the committed profile and start the next trial (what ``fmi2Reset`` does)."""
         self.profile = self.store.load(self.key, self.grid, self.n, self.gains, self.memory_file)
         self.start_trial()
+
+    # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization) ---------------------
+    _STATE_VERSION = 1
+
+    def get_state(self) -> dict:
+        """A JSON-ready snapshot of everything that evolves during trials.
+
+        Holds the compensator state ``y`` (16), the sample index ``j``, the ``z_k`` recorded
+        so far in this trial, the outputs ``T, z, m`` of the last sample, the learned profile
+        in use ``m_k`` with its counters (trials, updates, gains), the profile committed for
+        this key in the store (what the next trial after ``fmi2Reset`` uses) and the trial's
+        fault and saturation bookkeeping. Parameters (gains, grid, reference) are not in it.
+        """
+        def profile_state(p: LearnedProfile) -> dict:
+            return {"feedforward": p.feedforward.tolist(), "step_size": float(p.step_size),
+                    "trials": int(p.trials), "updates": int(p.updates), "gains": dict(p.gains)}
+
+        committed = self.store.peek(self.key)
+        if committed is None:
+            committed_state = None
+        elif committed is self.profile or (
+                committed.trials == self.profile.trials and committed.updates == self.profile.updates
+                and np.array_equal(committed.feedforward, self.profile.feedforward)):
+            committed_state = "profile"          # the same as the profile in use
+        else:
+            committed_state = profile_state(committed)
+        return {"version": self._STATE_VERSION, "sample": int(self.sample),
+                "completed": bool(self.completed), "y": self.y.tolist(),
+                "z_record": self.z_record[:min(self.sample, self.grid.samples)].tolist(),
+                "T": np.asarray(self.T, dtype=float).tolist(), "z": np.asarray(self.z, dtype=float).tolist(),
+                "m": np.asarray(self.m, dtype=float).tolist(),
+                "profile": profile_state(self.profile), "committed": committed_state,
+                "fault": getattr(self, "fault", None),
+                "saturated_samples": int(getattr(self, "saturated_samples", 0)),
+                "saturated": bool(getattr(self, "saturated", False))}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a snapshot of :meth:`get_state` (of a controller with the same grid).
+
+        The profile committed for this key in the store is restored in this process (the
+        memory file, if any, is not rewritten: it changes at the next committed trial).
+        """
+        if state.get("version") != self._STATE_VERSION:
+            raise ValueError(f"controller state version {state.get('version')!r} is not "
+                             f"{self._STATE_VERSION}")
+        n, samples = self.n, self.grid.samples
+
+        def profile_from(p: dict) -> LearnedProfile:
+            ff = np.asarray(p["feedforward"], dtype=float).reshape(-1, n)
+            if ff.shape[0] != samples:
+                raise ValueError(f"controller state has a profile of {ff.shape[0]} samples; "
+                                 f"this controller has samples = {samples}")
+            return LearnedProfile(ff, float(p["step_size"]), int(p["trials"]), int(p["updates"]),
+                                  dict(p["gains"]))
+
+        self.profile = profile_from(state["profile"])
+        committed = state["committed"]
+        if committed is not None:
+            self.store.commit(self.key, self.profile if committed == "profile" else profile_from(committed))
+        self.sample = int(state["sample"])
+        self.completed = bool(state["completed"])
+        self.y = np.asarray(state["y"], dtype=float).reshape(n)
+        self.z_record = np.zeros((samples, n))
+        recorded = np.asarray(state["z_record"], dtype=float).reshape(-1, n)
+        self.z_record[:recorded.shape[0]] = recorded
+        self.T = np.asarray(state["T"], dtype=float).reshape(n)
+        self.z = np.asarray(state["z"], dtype=float).reshape(n)
+        self.m = np.asarray(state["m"], dtype=float).reshape(n)
+        self.fault = state.get("fault")
+        self.saturated_samples = int(state.get("saturated_samples", 0))
+        self.saturated = bool(state.get("saturated", False))

@@ -36,6 +36,8 @@ PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                   (ROOT / "plant" / "scara_plant", ROOT / "fmu_common"),
                   ROOT / "plant" / "documentation")
 SOURCES = (CONTROLLER, PLANT)
+BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+"""pythonfmu model options of both FMUs (their slaves implement the FMU state)."""
 
 
 def _source_digest(source: FmuSource) -> str:
@@ -51,6 +53,7 @@ def _source_digest(source: FmuSource) -> str:
     import fmu_loader  # the FMU's platform binary (loader) is part of what is built
     digest.update(fmu_loader.source_digest().encode())
     digest.update(b"loader" if fmu_loader.find_compiler() else b"no compiler")
+    digest.update(repr(sorted(BUILD_OPTIONS.items())).encode())
     return digest.hexdigest()
 
 
@@ -87,7 +90,7 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
             project_files.append(dest)
         doc = source.documentation if source.documentation and source.documentation.exists() else None
         built = FmuBuilder.build_FMU(source.script, dest=tmp, project_files=project_files,
-                                     documentation_folder=doc)
+                                     documentation_folder=doc, **BUILD_OPTIONS)
         _embed_loader(Path(built))
         partial = out_dir / f".{source.name}.fmu.partial"
         shutil.copyfile(built, partial)

@@ -67,6 +67,21 @@ class ScaraPlant:
         """``(X, Ẋ, Ẍ, F)`` at the current communication point."""
         return self.q, self.qd, self.acceleration, self.force
 
+    def get_state(self) -> dict:
+        """A JSON-ready snapshot: ``q, q̇`` [m, rad; m/s, rad/s], the held torque ``τ`` and
+        the outputs at the current communication point."""
+        return {"q": list(self.q), "qd": list(self.qd), "tau": list(self.tau),
+                "force": list(self.force),
+                "qdd": None if self._qdd is None else [float(v) for v in self._qdd]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a snapshot of :meth:`get_state`."""
+        self.q = [float(v) for v in state["q"]]
+        self.qd = [float(v) for v in state["qd"]]
+        self.tau = [float(v) for v in state["tau"]]
+        self.force = [float(v) for v in state["force"]]
+        self._qdd = None if state["qdd"] is None else [float(v) for v in state["qdd"]]
+
     def step(self, step_size: float, tau=None) -> None:
         """Advance by ``step_size`` with the torque held (``tau``, if given, applied first)."""
         if tau is not None:

@@ -1,0 +1,41 @@
+"""FMU state of a pythonfmu slave as plain JSON data (``fmi2GetFMUstate`` and friends).
+
+pythonfmu keeps the object returned by ``_get_fmu_state`` as the FMU state and serialises
+it with ``json`` (``_fmu_state_to_bytes``), so a state must hold only JSON types: these
+helpers turn the variables' values into plain Python numbers and set them back.
+"""
+from __future__ import annotations
+
+import numbers
+
+
+def plain(value):
+    """``value`` as a JSON type (numpy scalars become ``float``/``int``/``bool``)."""
+    if isinstance(value, (bool, str)) or value is None:
+        return value
+    if hasattr(value, "dtype") and value.dtype.kind == "b":
+        return bool(value)
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    if isinstance(value, numbers.Real):
+        return float(value)
+    return value
+
+
+def variable_values(slave) -> dict:
+    """``{name: value}`` of every registered variable of ``slave``."""
+    return {v.name: plain(v.getter()) for v in slave.vars.values()}
+
+
+def restore_variables(slave, values: dict) -> None:
+    """Set every variable of ``values`` that has a setter (parameters and inputs)."""
+    by_name = {v.name: v for v in slave.vars.values()}
+    for name, value in values.items():
+        var = by_name.get(name)
+        if var is not None and var.setter is not None:
+            var.setter(value)
+
+
+def vector(values: dict, name: str, n: int = 3) -> list:
+    """``[values["name[1]"], ..., values["name[n]"]]``."""
+    return [values[f"{name}[{i}]"] for i in range(1, n + 1)]
