@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 import math
 
-import control as ct
 import numpy as np
 from scipy.sparse.linalg import LinearOperator, eigs
 
@@ -40,6 +39,9 @@ from scara_plant.dynamics import accelerations, bias_forces, contact_force, fric
 from scara_plant.parameters import EnvironmentParameters
 
 from .scenario import Scenario
+from .lazy import lazy_import
+
+ct = lazy_import("control")  # python-control loads on first use, not at every `lic` start-up
 
 JOINTS = ("z1", "theta2", "theta3")
 """Joint names in the order of ``X = [z1, θ2, θ3]`` (31)."""
