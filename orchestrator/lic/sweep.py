@@ -594,10 +594,17 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
         runs_dir = options.get("runs_dir")
         out_dir = Path(runs_dir) / run.run_id if runs_dir else None
         try:
-            run_scenario(scenario, engine=engine, build_dir=build_dir, out_dir=out_dir,
-                         keep_records=False, controller_name=name, on_trial=on_trial)
+            result = run_scenario(scenario, engine=engine, build_dir=build_dir, out_dir=out_dir,
+                                  keep_records=False, controller_name=name, on_trial=on_trial)
         finally:
             default_store.forget(name)
+        failure = getattr(result, "failure", None)  # a trial stopped by the controller
+        if failure:
+            reason = _one_line(str(failure.get("reason", "")))
+            kind = failure.get("kind", "fault")
+            diverged = kind == "diverged" or "finite" in reason.lower()
+            row.update(status="diverged" if diverged else "error",
+                       error=f"{kind} at trial {failure.get('trial')}: {reason}")
     except _Diverged as exc:
         row.update(status="diverged", error=str(exc))
     except Exception as exc:  # noqa: BLE001 - every failure becomes a row
