@@ -76,6 +76,10 @@ FINISHED = ("ok", "diverged")
 """Statuses of runs a resumed sweep skips (a rerun gives the same answer). Runs with
 status ``"error"`` (invalid parameters, crashed worker, ...) are tried again."""
 
+WRITE_INTERVAL_S = 1.0
+"""While runs finish, ``sweep.parquet`` is rewritten at most this often [s]; it is always
+written at the end, on Ctrl-C and on any error (``sweep.csv`` then too)."""
+
 DEFAULT_DIVERGENCE_BOUND = 1.0e6
 """RMS impedance error (36) [N, N m] above which a run counts as diverged."""
 
@@ -903,8 +907,8 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         try:
             _execute(pending, rows, options, out_dir, parameters, result, len(plan),
                      workers=workers, scheduler=scheduler, client=client, progress=progress)
-        except KeyboardInterrupt:
-            result.interrupted = True
+        except BaseException as exc:  # Ctrl-C, a lost scheduler, ...: keep what finished
+            result.interrupted = isinstance(exc, KeyboardInterrupt)
             _finish(result, rows, plan, parameters)
             raise
     _finish(result, rows, plan, parameters)
@@ -970,7 +974,7 @@ def _execute(pending, rows, options, out_dir, parameters, result, total, *, work
                                    pure=False)
             by_key[future.key] = run
             futures.append(future)
-        failed = 0
+        failed, last_write = 0, 0.0
         for future in as_completed(futures):
             run = by_key[future.key]
             if future.status == "finished":
@@ -981,7 +985,9 @@ def _execute(pending, rows, options, out_dir, parameters, result, total, *, work
             future.release()
             rows[run.run_id] = _row_for_table(run, outcome)
             result.executed.append(run.run_id)
-            write_table(out_dir, list(rows.values()), parameters)
+            if time.monotonic() - last_write >= WRITE_INTERVAL_S:
+                write_table(out_dir, list(rows.values()), parameters, csv=False)
+                last_write = time.monotonic()
             failed += outcome["status"] != "ok"
             bar.update(1)
             bar.set_postfix(failed=failed)
@@ -1032,7 +1038,8 @@ def plot_sweep(table, parameters, path) -> Path | None:
     ok = (table["status"] == "ok").to_numpy()
     params = [p for p in parameters if p in table.columns]
     numeric = [p for p in params if _numeric(table[p])]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2), constrained_layout=True)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.16, top=0.84, wspace=0.38)
     if len(params) == 1:
         key = params[0]
         x = table[key].to_numpy(dtype=float) if key in numeric else np.arange(len(table))
@@ -1052,17 +1059,20 @@ def plot_sweep(table, parameters, path) -> Path | None:
             for xv, yv, v, good in zip(table[px], table[py], final[:, j], ok):
                 grid[np.searchsorted(ys, yv), np.searchsorted(xs, xv)] = v if good else np.nan
             finite = grid[np.isfinite(grid) & (grid > 0)]
-            norm = LogNorm(finite.min(), finite.max()) if finite.size and finite.min() < finite.max() \
-                else None
+            norm = LogNorm(finite.min(), finite.max()) \
+                if finite.size and finite.max() > 10 * finite.min() else None
             im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
             for (iy, ix), v in np.ndenumerate(grid):
-                ax.text(ix, iy, "×" if not np.isfinite(v) else f"{v:.3g}", ha="center",
-                        va="center", color="w", fontsize=8)
+                failed_cell = not np.isfinite(v)
+                ax.text(ix, iy, "×" if failed_cell else f"{v:.3g}", ha="center", va="center",
+                        color="red" if failed_cell else "w", fontsize=14 if failed_cell else 8)
             ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
             ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
             ax.set_xlabel(px)
             ax.set_ylabel(py)
-            fig.colorbar(im, ax=ax, label=f"final RMS w {labels[j]}")
+            if norm is None and finite.size and finite.max() - finite.min() < 1e-6 * finite.max():
+                im.set_clim(finite.min() * (1 - 1e-3), finite.max() * (1 + 1e-3))  # all alike
+            fig.colorbar(im, ax=ax, format=None if norm is not None else "%.4g")
     else:
         x = table["index"].to_numpy(dtype=float)
         for j, ax in enumerate(axes):
