@@ -919,20 +919,19 @@ def _resumable_rows(out_dir: Path, plan) -> dict:
     """Rows of an earlier sweep into ``out_dir`` for the runs of ``plan``."""
     try:
         table = read_table(out_dir)
-    except Exception as exc:  # noqa: BLE001 - an unreadable table is started afresh
+    except Exception as exc:  # noqa: BLE001 - never overwrite a table we cannot read
         raise SweepSpecError(f"cannot read the results table in {str(out_dir)!r} ({exc}); "
                              "move it away or choose another --out") from None
     if table is None or "run_id" not in table:
         return {}
-    ids = {r.run_id for r in plan}
-    by_index = {r.run_id: r.index for r in plan}
+    by_id = {r.run_id: r for r in plan}
     rows = {}
     for record in table.to_dict("records"):
-        if record["run_id"] in ids:
-            record["index"] = by_index[record["run_id"]]
-            rows[record["run_id"]] = {k: v for k, v in record.items()
-                                      if not (isinstance(v, float) and math.isnan(v)
-                                              and k.startswith("analysis."))}
+        run = by_id.get(record["run_id"])
+        if run is not None:  # same id, same scenario: its values as this spec names them
+            record.update({key: _cell(value) for key, value in run.values.items()})
+            record.update(index=run.index, overrides=json.dumps(run.values, sort_keys=True))
+            rows[run.run_id] = record
     return rows
 
 
