@@ -5,6 +5,7 @@ The learned profile lives in the core's process-wide ``MemoryStore`` keyed by th
 name, so it survives ``fmi2Reset`` (which makes pythonfmu build a new object of this class)
 and ``fmi2FreeInstance`` + ``fmi2Instantiate``; with ``memory_file`` it survives the process.
 """
+
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
@@ -12,9 +13,9 @@ from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
 from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
-from lic_controller.memory import MemoryFileError
-from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
-                                       paper_gains, paper_grid, paper_target_impedance)
+from lic_controller.memory import MemoryFileError, default_store
+from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
+                                       TrialGrid, paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
 from fmu_common import hot_path
 
@@ -48,6 +49,10 @@ class LearningImpedanceController(Fmi2Slave):
         self.learning = True
         self.use_builtin_reference = True
         self.memory_file = ""
+        self.fresh_start = False
+        self.torque_limit = [0.0] * 3
+        self.divergence_bound = [0.0] * 3
+        self.saturated_samples = 0
         reference = ReferenceTrajectory()
         self.reference = {name: getattr(reference, name) for name in _REFERENCE_FIELDS}
         # inputs and outputs
@@ -80,6 +85,8 @@ class LearningImpedanceController(Fmi2Slave):
                       description="learned feedforward m_k{i} in use (14) on {axis}")
         v.integer("trial", lambda: self.trial, causality="output",
                   description="index of the current trial: trials completed on this memory before it")
+        v.integer("saturated_samples", lambda: self.saturated_samples, causality="output",
+                  description="samples of this trial in which T was saturated to torque_limit")
         for name, desc, units in (
                 ("M_m", "target inertia M_m{i} of (7)/(32), > 0", ("kg", "kg.m2", "kg.m2")),
                 ("C_m", "target damping C_m{i} of (7)/(32), > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
@@ -104,6 +111,16 @@ class LearningImpedanceController(Fmi2Slave):
         v.string("memory_file", lambda: self.memory_file, self._setter("memory_file"),
                  causality="parameter",
                  description="optional file that keeps the learned profile across processes (empty: none)")
+        v.boolean("fresh_start", lambda: self.fresh_start, self._setter("fresh_start"),
+                  causality="parameter",
+                  description="start from m_0 = 0: move memory_file to memory_file.<date>-<time>.bak "
+                              "(once per instance name and file in a process; later resets keep learning)")
+        v.real_vector("torque_limit", lambda: self.torque_limit, causality="parameter", units=_FORCE,
+                      description="saturate |T{i}| on {axis} to this (and clip m to it), >= 0; 0: no limit")
+        v.real_vector("divergence_bound", lambda: self.divergence_bound, causality="parameter",
+                      units=_LENGTH,
+                      description="stop the trial (not committed) when |X_d{i} - X{i}| on {axis} "
+                                  "exceeds this, >= 0; 0: no bound")
         for name, unit in zip(_REFERENCE_FIELDS, _REFERENCE_UNITS):
             v.real(f"reference.{name}", (lambda n=name: self.reference[n]),
                    (lambda value, n=name: self.reference.__setitem__(n, value)),
@@ -129,20 +146,44 @@ class LearningImpedanceController(Fmi2Slave):
             target = TargetImpedance(self.M_m, self.C_m, self.K_m)
             gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead)
             grid = TrialGrid(self.step_size, self.samples)
-            if gains.lead >= grid.samples:
-                raise ParameterError("lead", gains.lead, f"an integer in [0, {grid.samples - 1}]")
+            limits = SafetyLimits(self.torque_limit, self.divergence_bound)
+            if not isinstance(self.memory_file, str):
+                raise ParameterError("memory_file", self.memory_file, "a path or an empty string")
             reference = ReferenceTrajectory(**self.reference) if self.use_builtin_reference else None
             self.core = ControllerCore(target, gains, grid, reference=reference,
                                        learning=self.learning, key=self.instance_name,
-                                       memory_file=self.memory_file)
-        except (ParameterError, MemoryFileError, ValueError) as exc:
-            self.log(str(exc), Fmi2Status.error)
-            raise
+                                       memory_file=self.memory_file, limits=limits,
+                                       fresh_start=bool(self.fresh_start))
+        except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu
+            # pythonfmu 0.7 answers an exception with fmi2Fatal and, in handle_py_exception,
+            # releases its references to the slave object and class, which the destructor
+            # releases again: a few such failures crash the host process (SIGSEGV). So the
+            # error is logged (fmi2Error category; it reaches the importer's logger with
+            # loggingOn / fmi2SetDebugLogging) and every doStep then returns fmi2Discard.
+            self.core = None
+            self.init_error = f"{type(exc).__name__}: {exc}" if not isinstance(
+                exc, (ParameterError, MemoryFileError)) else str(exc)
+            self.log(self.init_error, Fmi2Status.error)
+            return
+        self.init_error = None
+        if self.core.moved_memory_file:
+            self.log(f"fresh start: the old memory file is now {self.core.moved_memory_file!r}",
+                     Fmi2Status.ok)
+        for warning in self.core.warnings:
+            self.log(warning, Fmi2Status.warning)
         self.trial = self.core.trial_index
         self.m = list(self.core.m)
 
+    def terminate(self):
+        default_store.release(self.instance_name)  # the memory file's lock, for other processes
+
     def do_step(self, current_time, step_size):
         core = self.core
+        if core is None:
+            self.log(f"doStep: the controller is not initialised: "
+                     f"{getattr(self, 'init_error', None) or 'exitInitializationMode was not called'}",
+                     Fmi2Status.error)
+            return False
         # one sample per doStep; an engine whose clock counts integer nanoseconds (libcosim)
         # rounds h to the nearest ns, which is accepted as the same sample
         if abs(step_size - core.grid.step_size) > _STEP_TOLERANCE:
@@ -155,9 +196,21 @@ class LearningImpedanceController(Fmi2Slave):
             else:
                 T, z, m = core.step(self.X, self.Xdot, self.F, self.X_d, self.Xdot_d)
         except SignalError as exc:
-            self.log(f"doStep at t = {current_time!r}: {exc}; the trial will not be committed",
-                     Fmi2Status.error)
+            self.log(f"doStep at t = {current_time!r}: {exc}", Fmi2Status.error)
             return False
+        except (MemoryFileError, OSError) as exc:  # committing the trial to the memory file
+            self.log(f"doStep at t = {current_time!r}: the trial's end could not be committed: "
+                     f"{exc}", Fmi2Status.error)
+            return False
+        except Exception as exc:  # noqa: BLE001 - an exception would crash the host (see above)
+            self.log(f"doStep at t = {current_time!r}: {type(exc).__name__}: {exc}", Fmi2Status.error)
+            return False
+        if core.saturated:
+            self.saturated_samples = core.saturated_samples
+            if core.saturated_samples == 1:
+                self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
+                         f"torque_limit = {core.limits.torque_limit.tolist()} (reported once a trial; "
+                         f"see the output saturated_samples)", Fmi2Status.warning)
         self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
         if core.completed:
             self.trial = core.trial_index + 1

@@ -114,9 +114,13 @@ class ScaraPlant(Fmi2Slave):
             for i, value in enumerate(self.X0):
                 if not math.isfinite(value):
                     raise ParameterError(f"X0[{i + 1}]", value, "a finite number")
-        except ParameterError as exc:
-            self.log(str(exc), Fmi2Status.error)
-            raise
+        except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu 0.7:
+            # it answers fmi2Fatal and releases the slave's references twice (host SIGSEGV);
+            # the error is logged and every doStep returns fmi2Discard
+            self.core = None
+            self.init_error = str(exc)
+            self.log(self.init_error, Fmi2Status.error)
+            return
         self.core = PlantCore(robot, env, self.X0)
         self.core.set_torque(self.T)
         self._publish()
@@ -127,6 +131,11 @@ class ScaraPlant(Fmi2Slave):
 
     def do_step(self, current_time, step_size):
         core = self.core
+        if core is None:
+            self.log(f"doStep: the plant is not initialised: "
+                     f"{getattr(self, 'init_error', None) or 'exitInitializationMode was not called'}",
+                     Fmi2Status.error)
+            return False
         tau = self.T
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
             self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}", Fmi2Status.error)

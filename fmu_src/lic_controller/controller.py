@@ -9,6 +9,15 @@ Per sample ``j`` (inputs measured at ``t_j``, output held over ``[t_j, t_{j+1})`
 5. ``z`` is recorded; after the last sample ``N - 1`` the update (14) with the lead gives
    ``m_{k+1}``, which is committed to the :class:`~lic_controller.memory.MemoryStore` (and its
    file). A trial that does not reach its last sample commits nothing.
+
+Faults. A non-finite input (``X, Ẋ, F, X_d, Ẋ_d``), a non-finite result, or a position error
+past the divergence bound (:class:`~lic_controller.parameters.SafetyLimits`) aborts the
+trial: :meth:`LearningImpedanceController.step` raises :class:`SignalError` (or
+:class:`DivergenceError`) before anything of that sample is used, every later step of the
+trial raises :class:`TrialAborted`, and the trial is never committed. The next trial
+(:meth:`~LearningImpedanceController.next_trial`, ``fmi2Reset``) starts from the last
+committed profile. With a torque limit the output is saturated and the samples where it
+was are counted (``saturated_samples``).
 """
 from __future__ import annotations
 
@@ -19,12 +28,24 @@ import numpy as np
 from .law import compensator_discretization, compensator_gains
 from .learning import learning_update
 from .memory import LearnedProfile, MemoryStore, default_store, gains_record
-from .parameters import LearningGains, TargetImpedance, TrialGrid
+from .parameters import LearningGains, SafetyLimits, TargetImpedance, TrialGrid, check_configuration
 from .reference import ReferenceTrajectory
 
 
 class SignalError(ValueError):
     """An input signal is not finite; the sample is refused and nothing is learned from it."""
+
+
+class DivergenceError(SignalError):
+    """The position error grew past the divergence bound; the trial is stopped, not committed."""
+
+
+class TrialAborted(SignalError):
+    """A step of a trial that an earlier fault stopped; start the next trial."""
+
+
+def _listed(v) -> list:
+    return [float(x) for x in v]
 
 
 class LearningImpedanceController:
@@ -48,15 +69,26 @@ class LearningImpedanceController:
         Where the profile lives between trials (default: the process-wide store).
     memory_file : str
         Optional file that keeps the profile across processes ("" for none).
+    limits : SafetyLimits or None
+        Torque limit and divergence bound (default: none).
+    fresh_start : bool
+        Forget the profile of ``key`` and move ``memory_file`` aside before loading (once per
+        key and file in a process, so that the trials after ``fmi2Reset`` keep learning).
     """
 
     def __init__(self, target: TargetImpedance, gains: LearningGains, grid: TrialGrid,
                  reference: ReferenceTrajectory | None = None, learning: bool = True,
                  key: str = "controller", store: MemoryStore | None = None,
-                 memory_file: str = ""):
+                 memory_file: str = "", limits: SafetyLimits | None = None,
+                 fresh_start: bool = False):
         if target.n != gains.n:
             raise ValueError(f"target impedance has {target.n} joints but gains have {gains.n}")
+        limits = SafetyLimits.none(target.n) if limits is None else limits
+        check_configuration(target, gains, grid, limits)
         self.target, self.gains, self.grid = target, gains, grid
+        self.limits = limits
+        self._t_max = limits.torque_bounds() if limits.limits_torque else None
+        self._e_max = limits.error_bounds() if limits.bounds_error else None
         self.reference = reference
         self.learning = bool(learning)
         self.key = key
@@ -73,7 +105,15 @@ class LearningImpedanceController:
             self._xd, self._xd_dot = xd, xd_dot
         else:
             self._xd = self._xd_dot = None
+        self.moved_memory_file = None
+        if fresh_start and not self.store.started_fresh(key, self.memory_file):
+            self.moved_memory_file = self.store.start_fresh(key, self.memory_file)
         self.profile: LearnedProfile = self.store.load(key, grid, n, gains, self.memory_file)
+        self.warnings: list[str] = []
+        if self.profile.gains_differ(gains):
+            self.warnings.append(
+                f"the learned profile of {key!r} was learned with gains {self.profile.gains}; "
+                f"this controller uses {gains_record(gains)} (learning goes on from it)")
         self.start_trial()
 
     # -- trial bookkeeping ----------------------------------------------------------------
@@ -86,6 +126,9 @@ class LearningImpedanceController:
         self.T = np.zeros(self.n)
         self.z = np.zeros(self.n)
         self.m = self.profile.feedforward[0].copy()
+        self.fault: str | None = None
+        self.saturated_samples = 0
+        self.saturated = False
 
     @property
     def trial_index(self) -> int:
@@ -115,9 +158,9 @@ class LearningImpedanceController:
         (T, z, m) : tuple of ndarray, shape (n,)
             Torque/force (13), intermediate error (15) and the feedforward in use.
         """
-        x = np.asarray(x, dtype=float)
-        x_dot = np.asarray(x_dot, dtype=float)
-        force = np.asarray(force, dtype=float)
+        if self.fault is not None:
+            raise TrialAborted(f"the trial was stopped ({self.fault}); nothing of it is learned; "
+                               f"start the next trial (fmi2Reset)")
         j = self.sample
         if self._xd is not None:
             xd, xd_dot = self.desired(j)
@@ -126,17 +169,60 @@ class LearningImpedanceController:
                 raise ValueError("x_desired and x_desired_dot are needed without a built-in reference")
             xd = np.asarray(x_desired, dtype=float)
             xd_dot = np.asarray(x_desired_dot, dtype=float)
-        total = float(x.sum() + x_dot.sum() + force.sum() + xd.sum() + xd_dot.sum())
-        if not math.isfinite(total):
-            raise SignalError(f"non-finite input at sample {j}: X={x.tolist()}, Xdot={x_dot.tolist()}, "
-                              f"F={force.tolist()}, X_d={list(xd)}, Xdot_d={list(xd_dot)}")
-        e = xd - x
-        e_dot = xd_dot - x_dot
-        z = self.gains.a * e + e_dot + self.y                        # (15)
+        # scalar arithmetic on lists (unrolled for three joints): for a few joints several
+        # times faster than numpy's per-call cost, with the same floating-point operations
+        # in the same order, so the results are identical
+        xd, xd_dot = xd.tolist(), xd_dot.tolist()
+        n = self.n
+        if not len(x) == len(x_dot) == len(force) == len(xd) == len(xd_dot) == n:
+            raise ValueError(f"X, Xdot, F, X_d, Xdot_d must have {n} entries each")
+        if not math.isfinite(sum(x) + sum(x_dot) + sum(force) + sum(xd) + sum(xd_dot)):
+            self._abort(SignalError, f"non-finite input at sample {j}: X={_listed(x)}, "
+                        f"Xdot={_listed(x_dot)}, F={_listed(force)}, X_d={_listed(xd)}, "
+                        f"Xdot_d={_listed(xd_dot)}")
+        if n == 3:
+            e = [xd[0] - x[0], xd[1] - x[1], xd[2] - x[2]]
+            e_dot = [xd_dot[0] - x_dot[0], xd_dot[1] - x_dot[1], xd_dot[2] - x_dot[2]]
+        else:
+            e = [a - b for a, b in zip(xd, x)]
+            e_dot = [a - b for a, b in zip(xd_dot, x_dot)]
+        if self._e_max is not None and np.any(np.abs(e) > self._e_max):
+            i = int(np.argmax(np.abs(e) - self._e_max))
+            self._abort(DivergenceError, f"diverged at sample {j}: position error e[{i + 1}] = "
+                        f"{float(e[i])!r} exceeds divergence_bound[{i + 1}] = "
+                        f"{float(self._e_max[i])!r}")
+        gains = self.__dict__.get("_step_gains")
+        if gains is None:
+            gains = self._step_gains = [np.asarray(v, dtype=float).tolist() for v in (
+                self.gains.a, self.gains.k1, self.phi, self._glp, self._glv, self._glr)]
+        a, k1, phi, glp, glv, glr = gains
+        yo = self.y.tolist()
         samples = self.grid.samples
         m = self.profile.feedforward[j if j < samples else samples - 1]
-        T = self.gains.k1 * z + m                                     # (13), (22)
-        self.y = self.phi * self.y + self._glp * e + self._glv * e_dot + self._glr * force  # (16)
+        mo = m.tolist()
+        if n == 3:
+            z = [a[0] * e[0] + e_dot[0] + yo[0], a[1] * e[1] + e_dot[1] + yo[1],
+                 a[2] * e[2] + e_dot[2] + yo[2]]                                        # (15)
+            T = [k1[0] * z[0] + mo[0], k1[1] * z[1] + mo[1], k1[2] * z[2] + mo[2]]    # (13), (22)
+            y = [phi[0] * yo[0] + glp[0] * e[0] + glv[0] * e_dot[0] + glr[0] * force[0],
+                 phi[1] * yo[1] + glp[1] * e[1] + glv[1] * e_dot[1] + glr[1] * force[1],
+                 phi[2] * yo[2] + glp[2] * e[2] + glv[2] * e_dot[2] + glr[2] * force[2]]  # (16)
+        else:
+            z = [ai * ei + edi + yi for ai, ei, edi, yi in zip(a, e, e_dot, yo)]
+            T = [ki * zi + mi for ki, zi, mi in zip(k1, z, mo)]
+            y = [p * yi + gp * ei + gv * edi + gr * fi for p, yi, gp, ei, gv, edi, gr, fi
+                 in zip(phi, yo, glp, e, glv, e_dot, glr, force)]
+        if not math.isfinite(sum(T) + sum(y)):
+            self._abort(SignalError, f"non-finite output at sample {j} (T = {_listed(T)}): "
+                        f"the inputs are too large")
+        T, z, y = np.array(T), np.array(z), np.array(y)
+        if self._t_max is not None:
+            limited = np.clip(T, -self._t_max, self._t_max)
+            self.saturated = bool(np.any(limited != T))
+            if self.saturated:
+                self.saturated_samples += 1
+                T = limited
+        self.y = y
         if j < samples:
             self.z_record[j] = z
         self.T, self.z, self.m = T, z, m
@@ -145,18 +231,25 @@ class LearningImpedanceController:
             self._complete_trial()
         return T, z, m
 
+    def _abort(self, kind, message: str):
+        """Stop the trial: nothing of it is committed; raise ``kind(message)``."""
+        self.fault = message
+        raise kind(message + "; the trial is stopped and not committed")
+
     def _complete_trial(self) -> None:
         """The trial reached its end: apply (14) (if learning) and commit."""
         profile = self.profile
         if self.learning:
             feedforward = learning_update(profile.feedforward, self.z_record,
                                           self.gains.learning_gain, self.gains.lead)
+            if self._t_max is not None:  # anti-windup: no feedforward beyond the torque limit
+                feedforward = np.clip(feedforward, -self._t_max, self._t_max)
             updates = profile.updates + 1
         else:
             feedforward = profile.feedforward
             updates = profile.updates
         if not np.all(np.isfinite(feedforward)):
-            raise SignalError("learning update is not finite; the trial is not committed")
+            self._abort(SignalError, "learning update is not finite")
         committed = LearnedProfile(feedforward, profile.step_size, profile.trials + 1, updates,
                                    gains_record(self.gains))
         self.store.commit(self.key, committed, self.memory_file)

@@ -8,16 +8,31 @@ different names never share a profile; an instance re-created under the same nam
 ``fmi2Reset`` or ``fmi2FreeInstance`` + ``fmi2Instantiate``) finds its profile again.
 
 With a memory file the profile also survives the process: the file is written atomically
-(temporary file, flush, fsync, rename) after every committed trial and records the grid,
-the gains it was learned with and a SHA-256 checksum of its content. It is JSON (no pickle).
+(temporary file, flush, fsync, rename) after every committed trial and records the format
+version, the grid, the gains it was learned with and a SHA-256 checksum of its content. It
+is JSON (no pickle). Around it:
+
+* ``FILE.bak`` -- the previous version of the file, kept on every commit (a hard link to
+  the old content, swapped in atomically, so ``FILE`` itself never goes missing);
+* ``FILE.lock`` -- an ``fcntl.flock`` lock held while a controller of this process uses the
+  file: a second process (or a second controller key in this process) is refused;
+* ``FILE.<date>-<time>.bak`` -- where :meth:`MemoryStore.start_fresh` moves the old file.
+
+A truncated, corrupted or mismatched file is refused with :class:`MemoryFileError` and
+never overwritten: the user restores the backup or starts fresh explicitly.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import errno
+import fcntl
 import hashlib
 import json
+import math
 import os
+import shutil
 import tempfile
+import time
 
 import numpy as np
 
@@ -28,7 +43,25 @@ FILE_VERSION = 1
 
 
 class MemoryFileError(RuntimeError):
-    """A memory file cannot be used (unreadable, corrupted, or learned on another grid)."""
+    """A memory file cannot be used (unreadable, corrupted, learned on another grid, or in use)."""
+
+
+BACKUP_SUFFIX = ".bak"
+LOCK_SUFFIX = ".lock"
+
+
+def backup_path(path: str) -> str:
+    """``FILE.bak``: the version of ``path`` before its last write."""
+    return str(path) + BACKUP_SUFFIX
+
+
+def recovery_hint(path: str) -> str:
+    """What the user can do about an unusable memory file (part of every refusal)."""
+    bak = backup_path(path)
+    restore = (f"the previous version is in {bak!r} (restore it: mv {bak!r} {str(path)!r}); or "
+               if os.path.exists(bak) else "")
+    return (f"{restore}start fresh explicitly (lic run --fresh, or the FMU parameter "
+            f"fresh_start = true), which moves {str(path)!r} aside; the file is left untouched")
 
 
 @dataclass
@@ -87,6 +120,10 @@ class LearnedProfile:
         body["sha256"] = _checksum(body)
         return body
 
+    def gains_differ(self, gains: LearningGains) -> bool:
+        """True if the profile records gains other than ``gains`` (it was learned with others)."""
+        return bool(self.gains) and self.gains != gains_record(gains)
+
     @classmethod
     def from_document(cls, doc: dict, source: str = "memory file") -> "LearnedProfile":
         if not isinstance(doc, dict) or doc.get("format") != FILE_FORMAT:
@@ -100,13 +137,23 @@ class LearnedProfile:
             raise MemoryFileError(f"{source}: checksum mismatch (file corrupted or edited)")
         try:
             ff = np.asarray(doc["feedforward"], dtype=float)
-            profile = cls(ff, float(doc["step_size"]), int(doc["trials"]), int(doc["updates"]),
-                          dict(doc["gains"]))
+            step_size, samples, joints = doc["step_size"], doc["samples"], doc["joints"]
+            trials, updates, gains = doc["trials"], doc["updates"], doc["gains"]
         except (KeyError, TypeError, ValueError) as exc:
-            raise MemoryFileError(f"{source}: malformed content ({exc})") from None
-        if ff.ndim != 2 or ff.shape != (doc["samples"], doc["joints"]) or not np.all(np.isfinite(ff)):
-            raise MemoryFileError(f"{source}: feedforward has shape {ff.shape} or non-finite values")
-        return profile
+            raise MemoryFileError(f"{source}: malformed content ({exc!r})") from None
+        for name, value in (("samples", samples), ("joints", joints), ("trials", trials),
+                            ("updates", updates)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise MemoryFileError(f"{source}: {name} = {value!r} is not a count")
+        if isinstance(step_size, bool) or not isinstance(step_size, (int, float)) \
+                or not math.isfinite(step_size) or step_size <= 0.0:
+            raise MemoryFileError(f"{source}: step_size = {step_size!r} is not a positive number")
+        if not isinstance(gains, dict) or updates > trials:
+            raise MemoryFileError(f"{source}: malformed gains or counters")
+        if ff.ndim != 2 or ff.shape != (samples, joints) or not np.all(np.isfinite(ff)):
+            raise MemoryFileError(f"{source}: feedforward has shape {ff.shape} (the file says "
+                                  f"({samples}, {joints})) or non-finite values")
+        return cls(ff, float(step_size), trials, updates, dict(gains))
 
 
 def gains_record(gains: LearningGains) -> dict:
@@ -119,35 +166,30 @@ def _checksum(body: dict) -> str:
     return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
-def read_profile_file(path: str) -> LearnedProfile:
-    """Read and verify a memory file; raises :class:`MemoryFileError`."""
-    try:
-        with open(path, "r", encoding="utf-8") as fh:
-            doc = json.load(fh)
-    except OSError as exc:
-        raise MemoryFileError(f"memory file {path!r}: cannot read ({exc.strerror})") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise MemoryFileError(f"memory file {path!r}: not valid JSON, truncated or corrupted "
-                              f"({exc})") from None
-    return LearnedProfile.from_document(doc, source=f"memory file {path!r}")
+def read_profile_file(path: str, hint: bool = True) -> LearnedProfile:
+    """Read and verify a memory file; raises :class:`MemoryFileError`.
 
-
-def write_profile_file(path: str, profile: LearnedProfile) -> None:
-    """Write ``profile`` to ``path`` atomically: temporary file, flush, fsync, rename."""
-    path = os.path.abspath(path)
-    directory = os.path.dirname(path)
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
+    With ``hint`` the error says how to recover (restore ``FILE.bak`` or start fresh).
+    """
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(profile.to_document(), fh, separators=(",", ":"))
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+        try:
+            with open(path, "rb") as fh:
+                raw = fh.read()
+        except OSError as exc:
+            raise MemoryFileError(f"memory file {path!r}: cannot read ({exc.strerror})") from None
+        try:
+            doc = json.loads(raw.decode("utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+            raise MemoryFileError(f"memory file {path!r}: not valid JSON, truncated or corrupted "
+                                  f"({type(exc).__name__}: {exc})") from None
+        return LearnedProfile.from_document(doc, source=f"memory file {path!r}")
+    except MemoryFileError as exc:
+        if hint:
+            raise MemoryFileError(f"{exc}; {recovery_hint(path)}") from None
         raise
+
+
+def _fsync_directory(directory: str) -> None:
     try:
         dir_fd = os.open(directory, os.O_RDONLY)
         try:
@@ -158,11 +200,130 @@ def write_profile_file(path: str, profile: LearnedProfile) -> None:
         pass
 
 
+def _keep_backup(path: str, directory: str) -> None:
+    """Make ``FILE.bak`` the current content of ``path`` (atomically; ``path`` stays)."""
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-bak-", dir=directory)
+    os.close(fd)
+    os.unlink(tmp)
+    try:
+        try:
+            os.link(path, tmp)               # same inode: no copy, nothing half-written
+        except OSError:
+            shutil.copyfile(path, tmp)       # a file system without hard links
+            with open(tmp, "rb") as fh:
+                os.fsync(fh.fileno())
+        os.replace(tmp, backup_path(path))
+    except BaseException:
+        if os.path.lexists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_profile_file(path: str, profile: LearnedProfile, backup: bool = True) -> None:
+    """Write ``profile`` to ``path`` atomically: temporary file, flush, fsync, rename.
+
+    With ``backup`` the previous content of ``path`` (if any) becomes ``path.bak`` first; at
+    every moment ``path`` holds either the old or the new complete document.
+    """
+    path = os.path.abspath(path)
+    directory = os.path.dirname(path)
+    os.makedirs(directory, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
+    try:
+        os.fchmod(fd, 0o644)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            json.dump(profile.to_document(), fh, separators=(",", ":"))
+            fh.flush()
+            os.fsync(fh.fileno())
+        if backup and os.path.exists(path):
+            _keep_backup(path, directory)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    _fsync_directory(directory)
+
+
+def move_aside(path: str) -> str | None:
+    """Rename ``path`` to ``path.<date>-<time>.bak`` (never overwriting); returns the new name.
+
+    ``None`` if there was no file.
+    """
+    if not os.path.exists(path):
+        return None
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    target, i = f"{path}.{stamp}{BACKUP_SUFFIX}", 1
+    while os.path.lexists(target):
+        target, i = f"{path}.{stamp}-{i}{BACKUP_SUFFIX}", i + 1
+    os.rename(path, target)
+    _fsync_directory(os.path.dirname(os.path.abspath(path)))
+    return target
+
+
+@dataclass
+class _FileLock:
+    fd: int
+    key: str
+    path: str
+
+
+_FILE_LOCKS: dict[str, _FileLock] = {}
+"""Memory files this process holds, by real path (shared by every MemoryStore)."""
+
+
+def lock_memory_file(path: str, key: str) -> None:
+    """Claim ``path`` for the controller ``key`` of this process (idempotent for ``key``).
+
+    Takes ``fcntl.flock(FILE.lock, LOCK_EX | LOCK_NB)``; the kernel drops it when the process
+    dies, so a killed run never leaves a stale lock. Raises :class:`MemoryFileError` if another
+    process, or another key of this process, holds the file.
+    """
+    real = os.path.realpath(path)
+    held = _FILE_LOCKS.get(real)
+    if held is not None:
+        if held.key == key:
+            return
+        raise MemoryFileError(
+            f"memory file {path!r} is already used by controller {held.key!r} in this process; "
+            f"two controllers must not learn into one memory file (give {key!r} its own file)")
+    lock = real + LOCK_SUFFIX
+    os.makedirs(os.path.dirname(real), exist_ok=True)
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError as exc:
+        try:
+            other = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
+        finally:
+            os.close(fd)
+        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+            raise MemoryFileError(
+                f"memory file {path!r} is in use by another process (pid {other}, lock "
+                f"{lock!r}); wait until it ends or use another memory file") from None
+        raise MemoryFileError(f"memory file {path!r}: cannot lock {lock!r} ({exc.strerror})") from None
+    os.ftruncate(fd, 0)
+    os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+    _FILE_LOCKS[real] = _FileLock(fd, key, path)
+
+
+def unlock_memory_files(key: str) -> None:
+    """Release every memory file that ``key`` holds in this process."""
+    for real, held in list(_FILE_LOCKS.items()):
+        if held.key == key:
+            del _FILE_LOCKS[real]
+            try:
+                fcntl.flock(held.fd, fcntl.LOCK_UN)
+            finally:
+                os.close(held.fd)
+
+
 class MemoryStore:
     """Learned profiles of this process, by key (the FMU instance name)."""
 
     def __init__(self):
         self._profiles: dict[str, LearnedProfile] = {}
+        self._fresh: set[tuple[str, str]] = set()
 
     def load(self, key: str, grid: TrialGrid, n: int, gains: LearningGains,
              memory_file: str = "") -> LearnedProfile:
@@ -170,35 +331,71 @@ class MemoryStore:
 
         Looks in this process first, then in ``memory_file`` (if given and present), else
         starts from ``m_0 = 0``. A profile on another grid is refused with
-        :class:`MemoryFileError`, never silently replaced.
+        :class:`MemoryFileError`, never silently replaced. With a memory file, ``key`` claims
+        it (:func:`lock_memory_file`) before reading it.
         """
+        if memory_file:
+            lock_memory_file(memory_file, key)
         profile = self._profiles.get(key)
-        if profile is None and memory_file and os.path.exists(memory_file):
+        from_file = profile is None and bool(memory_file) and os.path.exists(memory_file)
+        if from_file:
             profile = read_profile_file(memory_file)
-            self._profiles[key] = profile
         if profile is None:
             return LearnedProfile.zeros(grid, n, gains)
-        if not profile.matches(grid, n):
+        if profile.matches(grid, n):
+            if from_file:  # only a profile that fits is kept in the process
+                self._profiles[key] = profile
+        else:
+            where = f"memory file {memory_file!r}" if memory_file else "this process"
+            hint = recovery_hint(memory_file) if memory_file else \
+                "forget it explicitly (MemoryStore.forget) to start fresh"
             raise MemoryFileError(
-                f"learned profile of {key!r} was learned on a grid of {profile.samples} samples "
-                f"of {profile.step_size!r} s for {profile.feedforward.shape[1]} joints; this trial "
-                f"has {grid.samples} samples of {grid.step_size!r} s for {n} joints "
-                f"(forget it explicitly to start fresh)")
+                f"learned profile of {key!r} in {where} was learned on a grid of "
+                f"{profile.samples} samples of {profile.step_size!r} s for "
+                f"{profile.feedforward.shape[1]} joints; this trial has {grid.samples} samples "
+                f"of {grid.step_size!r} s for {n} joints; {hint}")
         return profile.copy()
 
     def commit(self, key: str, profile: LearnedProfile, memory_file: str = "") -> None:
-        """Make ``profile`` the one of ``key``; write the memory file first, if any."""
+        """Make ``profile`` the one of ``key``; write the memory file first, if any.
+
+        The previous file becomes ``memory_file.bak``.
+        """
         if memory_file:
-            write_profile_file(memory_file, profile)
+            lock_memory_file(memory_file, key)
+            write_profile_file(memory_file, profile, backup=True)
         self._profiles[key] = profile.copy()
+
+    def start_fresh(self, key: str, memory_file: str = "") -> str | None:
+        """Forget the profile of ``key`` and move ``memory_file`` aside: the next trial has ``m_0 = 0``.
+
+        Returns where the old file went (``FILE.<date>-<time>.bak``) or ``None``. Refused with
+        :class:`MemoryFileError` if another process uses the file.
+        """
+        self._profiles.pop(key, None)
+        moved = None
+        if memory_file:
+            lock_memory_file(memory_file, key)
+            moved = move_aside(memory_file)
+            self._fresh.add((key, os.path.realpath(memory_file)))
+        return moved
+
+    def started_fresh(self, key: str, memory_file: str) -> bool:
+        """Whether :meth:`start_fresh` already ran for ``key`` and ``memory_file`` in this process."""
+        return (key, os.path.realpath(memory_file)) in self._fresh
+
+    def release(self, key: str) -> None:
+        """Release the memory files ``key`` holds (the in-process profile stays)."""
+        unlock_memory_files(key)
 
     def peek(self, key: str) -> LearnedProfile | None:
         """The committed profile of ``key`` (not a copy), or ``None``."""
         return self._profiles.get(key)
 
     def forget(self, key: str) -> None:
-        """Drop the in-process profile of ``key`` (files are left alone)."""
+        """Drop the in-process profile of ``key`` and release its files (left on disk)."""
         self._profiles.pop(key, None)
+        unlock_memory_files(key)
 
     def keys(self):
         return list(self._profiles)

@@ -36,6 +36,8 @@ def as_vector(name: str, value, n: int) -> np.ndarray:
 
     Raises :class:`ParameterError` for a wrong length, a non-number or a non-finite entry.
     """
+    if _has_text_or_bool(value):
+        raise ParameterError(name, value, f"a number or a list of {n} numbers (not text or true/false)")
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
@@ -46,6 +48,25 @@ def as_vector(name: str, value, n: int) -> np.ndarray:
         raise ParameterError(name, value, f"a number or a list of {n} numbers")
     if not np.all(np.isfinite(arr)):
         raise ParameterError(name, value, "finite numbers")
+    return arr
+
+
+def _has_text_or_bool(value) -> bool:
+    """True if ``value`` (a scalar or a nested sequence) holds a string, bytes, bool or None.
+
+    ``np.asarray(..., dtype=float)`` would silently turn ``"1.5"`` into 1.5 and ``True`` into 1.0.
+    """
+    if isinstance(value, (str, bytes, bool, np.bool_)) or value is None:
+        return True
+    if isinstance(value, (list, tuple)):
+        return any(_has_text_or_bool(v) for v in value)
+    return False
+
+
+def require_nonnegative(name: str, value, n: int) -> np.ndarray:
+    arr = as_vector(name, value, n)
+    if np.any(arr < 0.0):
+        raise ParameterError(name, _show(arr), "every entry >= 0 (0: off)")
     return arr
 
 
@@ -194,6 +215,74 @@ SAMPLE_RATE_HZ = 244.0
 
 TRIAL_SAMPLES = 3600
 """Samples per trial, ``t_f = 3600 / f_s``."""
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Optional limits that protect the robot and the learned profile, per joint.
+
+    Parameters
+    ----------
+    torque_limit : array_like, shape (n,)
+        ``|T_i| <= torque_limit_i`` [N, N m]: the output (13) is saturated to it and the
+        learned feedforward (14) is clipped to it (a feedforward the actuator cannot apply
+        would only wind up); ``0`` = no limit on that joint. >= 0.
+    divergence_bound : array_like, shape (n,)
+        A trial whose position error ``|e_i| = |X_d,i - X_i|`` exceeds this bound [m, rad]
+        is stopped and not committed; ``0`` = no bound on that joint. >= 0.
+    """
+
+    torque_limit: np.ndarray
+    divergence_bound: np.ndarray
+
+    def __post_init__(self):
+        n = np.size(self.torque_limit)
+        object.__setattr__(self, "torque_limit",
+                           require_nonnegative("torque_limit", self.torque_limit, n))
+        object.__setattr__(self, "divergence_bound",
+                           require_nonnegative("divergence_bound", self.divergence_bound, n))
+
+    @classmethod
+    def none(cls, n: int = 3) -> "SafetyLimits":
+        """No torque limit, no divergence bound."""
+        return cls(np.zeros(n), np.zeros(n))
+
+    @property
+    def n(self) -> int:
+        return self.torque_limit.size
+
+    @property
+    def limits_torque(self) -> bool:
+        return bool(np.any(self.torque_limit > 0.0))
+
+    @property
+    def bounds_error(self) -> bool:
+        return bool(np.any(self.divergence_bound > 0.0))
+
+    def torque_bounds(self) -> np.ndarray:
+        """The limit per joint with ``inf`` for "no limit", shape (n,)."""
+        return np.where(self.torque_limit > 0.0, self.torque_limit, np.inf)
+
+    def error_bounds(self) -> np.ndarray:
+        """The divergence bound per joint with ``inf`` for "no bound", shape (n,)."""
+        return np.where(self.divergence_bound > 0.0, self.divergence_bound, np.inf)
+
+
+def check_configuration(target: TargetImpedance, gains: LearningGains, grid: TrialGrid,
+                        limits: SafetyLimits | None = None, joints: int | None = None) -> None:
+    """Checks that span several parameter groups; raises :class:`ParameterError`.
+
+    * every group has the same number of joints (``joints`` if given);
+    * the lead of (14) is shorter than the trial: ``0 <= lead <= N - 1``.
+    """
+    n = target.n if joints is None else joints
+    for name, size in (("M_m", target.n), ("k1", gains.n),
+                       ("torque_limit", limits.n if limits is not None else n)):
+        if size != n:
+            raise ParameterError(name, f"{size} entries", f"{n} entries (one per joint)")
+    if gains.lead >= grid.samples:
+        raise ParameterError("lead", gains.lead, f"an integer in [0, {grid.samples - 1}] "
+                                                 f"(shorter than the trial of {grid.samples} samples)")
 
 
 def paper_target_impedance() -> TargetImpedance:

@@ -12,12 +12,14 @@ import sys
 
 from lic_controller.memory import MemoryFileError
 
+from .results import ResultsError
 from .scenario import PARAMETER_ERRORS, ScenarioError
 
 COMMANDS = ("build", "run", "analyze", "sweep", "export_ssp")
 """Modules of :mod:`lic.commands`, in the order ``lic --help`` lists them."""
 
-USER_ERRORS = PARAMETER_ERRORS + (ScenarioError, MemoryFileError, FileNotFoundError)
+USER_ERRORS = PARAMETER_ERRORS + (ScenarioError, MemoryFileError, ResultsError, FileNotFoundError)
+"""Errors of the user's input: exit status 2 and the one-line message, no traceback."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,6 +55,9 @@ def main(argv=None) -> int:
     except USER_ERRORS as exc:
         print(f"lic {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # disk full, permissions: say what failed, no traceback
+        print(f"lic {args.command}: error: {exc}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"lic {args.command}: interrupted", file=sys.stderr)
         return 130

@@ -187,7 +187,9 @@ def controller_parameters(scenario: Scenario, learning: bool, memory_file: str =
     t, g, grid, ref = scenario.target, scenario.gains, scenario.grid, scenario.trajectory
     p = {}
     for name, values in (("M_m", t.inertia), ("C_m", t.damping), ("K_m", t.stiffness),
-                         ("k1", g.k1), ("a", g.a), ("alpha", g.alpha), ("beta", g.beta)):
+                         ("k1", g.k1), ("a", g.a), ("alpha", g.alpha), ("beta", g.beta),
+                         ("torque_limit", scenario.limits.torque_limit),
+                         ("divergence_bound", scenario.limits.divergence_bound)):
         for i, value in enumerate(values):
             p[f"{name}[{i + 1}]"] = float(value)
     p.update({"lead": g.lead, "step_size": grid.step_size, "samples": grid.samples,

@@ -25,7 +25,8 @@ def make_controller(scenario: Scenario, store: MemoryStore | None = None,
     return LearningImpedanceController(
         scenario.target, scenario.gains, scenario.grid, reference=scenario.trajectory,
         learning=scenario.learning if learning is None else learning, key=key,
-        store=MemoryStore() if store is None else store, memory_file=memory_file)
+        store=MemoryStore() if store is None else store, memory_file=memory_file,
+        limits=scenario.limits)
 
 
 def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceController,

@@ -5,7 +5,8 @@ of it; unknown sections or keys are errors. Sections and keys::
 
     [trial]        step_size, samples, trials, seed
     [controller]   inertia, damping, stiffness (M_m, C_m, K_m of (32)),
-                   k1, a, alpha, beta, lead (gains (22)/(35)), learning
+                   k1, a, alpha, beta, lead (gains (22)/(35)), learning,
+                   torque_limit, divergence_bound (SafetyLimits; 0 = off)
     [trajectory]   the reference (33), see lic_controller.reference.ReferenceTrajectory
     [robot]        m1, m2, m3, a2, a3, gravity, viscous_friction, coulomb_friction,
                    coulomb_velocity, substeps
@@ -22,8 +23,8 @@ import tomllib
 
 import numpy as np
 
-from lic_controller.parameters import (LearningGains, ParameterError, TargetImpedance, TrialGrid,
-                                       require_int)
+from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
+                                       TrialGrid, check_configuration, require_int)
 from lic_controller.reference import ReferenceTrajectory
 from scara_plant.parameters import EnvironmentParameters, ScaraParameters
 from scara_plant.parameters import ParameterError as PlantParameterError
@@ -45,6 +46,8 @@ DEFAULT_SCENARIO: dict = {
         "beta": [1.5, 1.0, 1.0],
         "lead": 1,
         "learning": True,
+        "torque_limit": [0.0, 0.0, 0.0],
+        "divergence_bound": [0.0, 0.0, 0.0],
     },
     "trajectory": {
         "z_start": 0.0, "z_depth": 0.045, "z_down_time": 1500.0 / 244.0,
@@ -105,6 +108,7 @@ class Scenario:
     contact_height_variation: float
     noise: dict
     master: str
+    limits: SafetyLimits = None
 
     @property
     def name(self) -> str:
@@ -134,17 +138,23 @@ def _number(name, value, low=None, high=None):
 
 def scenario_from_dict(data: dict) -> Scenario:
     """Validate a full scenario dictionary (the default merged with overrides)."""
+    if not isinstance(data, dict):
+        raise ScenarioError(f"a scenario is a table of sections, got {type(data).__name__}")
     data = merge(DEFAULT_SCENARIO, data)
     c, t, r, e = data["controller"], data["trial"], data["robot"], data["environment"]
-    if not isinstance(data["name"], str):
-        raise ScenarioError(f"'name' must be a string, got {data['name']!r}")
-    target = TargetImpedance(c["inertia"], c["damping"], c["stiffness"])
-    gains = LearningGains(c["k1"], c["a"], c["alpha"], c["beta"], c["lead"])
-    if target.n != 3 or gains.n != 3:
-        raise ParameterError("controller", "vectors", "3 entries each (z1, θ2, θ3)")
-    grid = TrialGrid(t["step_size"], t["samples"])
-    if gains.lead >= grid.samples:
-        raise ParameterError("controller.lead", gains.lead, f"an integer in [0, {grid.samples - 1}]")
+    if not isinstance(data["name"], str) or not data["name"].strip() or "/" in data["name"]:
+        raise ScenarioError(f"'name' must be a non-empty string without '/', got {data['name']!r}")
+    try:
+        target = TargetImpedance(*(_joint_vector(f"controller.{k}", c[k])
+                                   for k in ("inertia", "damping", "stiffness")))
+        gains = LearningGains(*(_joint_vector(f"controller.{k}", c[k])
+                                for k in ("k1", "a", "alpha", "beta")), c["lead"])
+        grid = TrialGrid(t["step_size"], t["samples"])
+        limits = SafetyLimits(_joint_vector("controller.torque_limit", c["torque_limit"]),
+                              _joint_vector("controller.divergence_bound", c["divergence_bound"]))
+        check_configuration(target, gains, grid, limits, joints=3)
+    except ParameterError as exc:
+        raise _in_section(exc, "controller", ("trial", ("step_size", "samples"))) from None
     if not isinstance(c["learning"], bool):
         raise ParameterError("controller.learning", c["learning"], "true or false")
     trajectory = ReferenceTrajectory(**data["trajectory"])
@@ -160,7 +170,29 @@ def scenario_from_dict(data: dict) -> Scenario:
                     trials=require_int("trial.trials", t["trials"], 1, 1_000_000),
                     seed=require_int("trial.seed", t["seed"], 0, 2**63 - 1),
                     learning=c["learning"], contact_height_variation=variation, noise=noise,
-                    master=algorithm)
+                    master=algorithm, limits=limits)
+
+
+def _joint_vector(name, value):
+    """A scenario value per joint: a number (all three joints) or a list of 3."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return [value] * 3
+    if not isinstance(value, list) or len(value) != 3:
+        raise ParameterError(name, value, "a number or a list of 3 numbers (z1, θ2, θ3)")
+    return value
+
+
+_CORE_NAMES = {"M_m": "inertia", "C_m": "damping", "K_m": "stiffness"}
+
+
+def _in_section(exc: ParameterError, section: str, other) -> ParameterError:
+    """The core's error, with the parameter named as in the scenario file (``controller.beta``)."""
+    name = exc.name
+    if "." in name:
+        return exc
+    other_section, keys = other
+    full = f"{other_section}.{name}" if name in keys else f"{section}.{_CORE_NAMES.get(name, name)}"
+    return ParameterError(full, exc.value, exc.allowed)
 
 
 def load_scenario(path: str | None = None, overrides: dict | None = None) -> Scenario:

@@ -1,6 +1,13 @@
-"""``lic run``: the paper's experiment (or a scenario file) trial after trial."""
+"""``lic run``: the paper's experiment (or a scenario file) trial after trial.
+
+Every run learns into a memory file (``--memory-file``, default ``OUT/memory.json``), so a
+run that was killed goes on with ``lic run --resume OUT``; ``--fresh`` moves an existing
+memory file aside (``FILE.<date>-<time>.bak``) and starts from ``m_0 = 0``.
+"""
 from __future__ import annotations
 
+import os
+import sys
 import time
 
 
@@ -18,7 +25,12 @@ def register(sub):
                    help="master algorithm (default: the scenario's, gauss-seidel)")
     p.add_argument("--build-dir", default="build", help="where the FMUs are built (default: build)")
     p.add_argument("--memory-file", default="", metavar="FILE",
-                   help="controller memory file (keeps the learned profile across runs)")
+                   help="controller memory file (keeps the learned profile across runs; "
+                        "default: OUT/memory.json)")
+    p.add_argument("--fresh", action="store_true",
+                   help="start from m_0 = 0: move the memory file aside to FILE.<date>-<time>.bak")
+    p.add_argument("--resume", metavar="DIR",
+                   help="go on with the run in DIR (killed or stopped) from its last committed trial")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -37,8 +49,29 @@ HEADER = ("trial   rms w_z1   rms w_θ2   rms w_θ3   |e_z1|mm |e_θ2|mrad |e_θ
 def run(args) -> int:
     from tqdm import tqdm
 
-    from lic.experiment import run_scenario
+    from lic.experiment import resume_run, run_scenario
     from lic.scenario import load_scenario
+
+    def on_trial(record, metrics):
+        tqdm.write(format_row(metrics))
+
+    if args.resume:
+        clash = [flag for flag, given in (("--config", args.config), ("--trials", args.trials),
+                                          ("--out", args.out), ("--master", args.master),
+                                          ("--memory-file", args.memory_file),
+                                          ("--fresh", args.fresh)) if given]
+        if clash:
+            print(f"lic run: error: --resume goes on with the run as it was; it takes no "
+                  f"{', '.join(clash)}", file=sys.stderr)
+            return 2
+        print(f"resuming the run in {args.resume}")
+        print(HEADER)
+        result = resume_run(args.resume, build_dir=args.build_dir, progress=not args.no_progress,
+                            keep_records=False, on_trial=on_trial)
+        print(f"went on at trial {result.extra['resumed_at']}"
+              + (f" (replayed trial(s) {result.extra['replayed']} whose results were lost)"
+                 if result.extra["replayed"] else ""))
+        return report(result)
 
     overrides = {}
     if args.trials is not None:
@@ -47,18 +80,32 @@ def run(args) -> int:
         overrides["master"] = {"algorithm": args.master}
     scenario = load_scenario(args.config, overrides)
     out = args.out or f"results/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    memory_file = args.memory_file or os.path.join(out, "memory.json")
     print(f"scenario {scenario.name}: {scenario.trials} trials of {scenario.grid.samples} samples "
           f"at {1.0 / scenario.grid.step_size:g} Hz, engine {args.engine}, master {scenario.master}")
+    print(f"memory file: {memory_file}" + (" (fresh start)" if args.fresh else ""))
     print(HEADER)
-
-    def on_trial(record, metrics):
-        tqdm.write(format_row(metrics))
-
     result = run_scenario(scenario, engine=args.engine, build_dir=args.build_dir, out_dir=out,
                           progress=not args.no_progress, keep_records=False,
-                          memory_file=args.memory_file, on_trial=on_trial)
-    ratio = result.rms_impedance_error()[-1] / result.rms_impedance_error()[0]
-    print(f"RMS impedance error, last / first trial: z1 {ratio[0]:.3g}, θ2 {ratio[1]:.3g}, "
-          f"θ3 {ratio[2]:.3g}; {result.wall_time_s:.1f} s")
+                          memory_file=memory_file, on_trial=on_trial, fresh=args.fresh,
+                          overwrite=False)
+    return report(result, memory_file)
+
+
+def report(result, memory_file: str = "") -> int:
+    """Print the end of a run; 0 if every trial ran, 1 if a trial was stopped."""
+    w = result.rms_impedance_error()
+    if len(w) >= 2:
+        ratio = w[-1] / w[0]
+        print(f"RMS impedance error, last / first trial: z1 {ratio[0]:.3g}, θ2 {ratio[1]:.3g}, "
+              f"θ3 {ratio[2]:.3g}; {result.wall_time_s:.1f} s")
     print(f"results: {result.out_dir}")
+    if result.failure is not None:
+        f = result.failure
+        reason = " | ".join(line.strip() for line in f["reason"].splitlines() if line.strip())
+        print(f"lic run: trial {f['trial']} was stopped ({f['kind']}) and not committed: {reason}; "
+              f"the memory keeps the last good profile ({result.extra['committed_trials']} "
+              f"committed trials); fix the cause, then lic run --resume {result.out_dir}",
+              file=sys.stderr)
+        return 1
     return 0
