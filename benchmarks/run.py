@@ -19,7 +19,10 @@ The benchmarks (numbering of issue 6):
    (maximum resident set size of the child, from ``os.wait4``);
 5. a cProfile summary of one FMU trial: shares of plant arithmetic, controller arithmetic,
    FMI calls (ctypes + pythonfmu's C++ wrapper), the pythonfmu/adapter Python side, and the
-   master loop; plus the cost of a bare pythonfmu call (an FMU that does nothing).
+   master loop; the cost of a bare pythonfmu call (an FMU that does nothing,
+   ``benchmarks/bare_fmu``); and (5b) the same split without a profiler, which inflates
+   small Python functions: the trial's process time against the plant and controller cores
+   replaying the trial and the trial's FMI calls priced at the bare call cost.
 
 Benchmarks 1-3 run interleaved (1, 2, 3, 1, 2, 3, ...) so that a noisy shared machine
 slows them alike; each figure is the median of the repetitions. Nothing here asserts a time.
@@ -72,9 +75,9 @@ class FmuTrial:
 
     def __call__(self) -> float:
         k = self.k % len(self.heights)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         self.cosim.run_trial(self.scenario, self.k, self.heights[k])
-        elapsed = time.perf_counter() - start
+        elapsed = time.perf_counter() - start, time.process_time() - cpu
         self.k += 1
         return elapsed
 
@@ -99,11 +102,11 @@ class InProcessTrial:
     def __call__(self) -> float:
         from lic.reference_run import run_trial_in_process
         k = self.k % len(self.heights)
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         if self.k:
             self.controller.next_trial()
         run_trial_in_process(self.scenario, self.controller, self.k, self.heights[k])
-        elapsed = time.perf_counter() - start
+        elapsed = time.perf_counter() - start, time.process_time() - cpu
         self.k += 1
         return elapsed
 
@@ -140,13 +143,13 @@ class EcosTrial:
 
     def __call__(self) -> float:
         sim = self.sim
-        start = time.perf_counter()
+        start, cpu = time.perf_counter(), time.process_time()
         if not self.fresh:
             sim.reset()
         self.fresh = False
         sim.init(parameter_set="trial")
         sim.step(self.samples)
-        return time.perf_counter() - start
+        return time.perf_counter() - start, time.process_time() - cpu
 
     def close(self):
         try:
@@ -166,21 +169,26 @@ def bench_trials(scenario, paths, reps: int, which: set) -> dict:
     if 3 in which:
         runners.append(EcosTrial(scenario, paths))
     times = {r.name: [] for r in runners}
+    cpus = {r.name: [] for r in runners}
     try:
         for r in runners:      # warm-up: imports, first instantiation, caches
             r()
         for _ in range(reps):
             for r in runners:
-                times[r.name].append(r())
+                wall, cpu = r()
+                times[r.name].append(wall)
+                cpus[r.name].append(cpu)
     finally:
         for r in runners:
             r.close()
-    out = {name: {"median_s": _median(t), "min_s": min(t), "max_s": max(t), "runs_s": t}
+    out = {name: {"median_s": _median(t), "min_s": min(t), "max_s": max(t), "runs_s": t,
+                  "cpu_median_s": _median(cpus[name]), "cpu_runs_s": cpus[name]}
            for name, t in times.items()}
-    if "fmu" in out and "in-process" in out:
-        out["ratio_fmu_over_in_process"] = out["fmu"]["median_s"] / out["in-process"]["median_s"]
-    if "fmu" in out and "ecospy" in out:
-        out["ratio_fmu_over_ecospy"] = out["fmu"]["median_s"] / out["ecospy"]["median_s"]
+    for a, b, key in (("fmu", "in-process", "ratio_fmu_over_in_process"),
+                      ("fmu", "ecospy", "ratio_fmu_over_ecospy")):
+        if a in out and b in out:
+            out[key] = out[a]["median_s"] / out[b]["median_s"]
+            out[key + "_cpu"] = out[a]["cpu_median_s"] / out[b]["cpu_median_s"]
     return out
 
 
@@ -189,7 +197,7 @@ def bench_lic_run(build_dir: Path, reps: int, trials: int = 30) -> dict:
     """Benchmark 4: ``lic run --trials 30`` in a fresh process each time."""
     lic = Path(sys.executable).with_name("lic")
     command = [str(lic)] if lic.exists() else [sys.executable, "-m", "lic.cli"]
-    walls, peaks = [], []
+    walls, cpus, peaks = [], [], []
     for _ in range(reps):
         with tempfile.TemporaryDirectory(prefix="lic-bench-run-") as out:
             args = command + ["run", "--trials", str(trials), "--no-progress",
@@ -205,9 +213,11 @@ def bench_lic_run(build_dir: Path, reps: int, trials: int = 30) -> dict:
             if proc.returncode != 0:
                 raise RuntimeError(f"lic run failed ({proc.returncode}): {err[-2000:]}")
             walls.append(wall)
+            cpus.append(usage.ru_utime + usage.ru_stime)
             peaks.append(usage.ru_maxrss / 1024.0)  # kB -> MB on Linux
     return {"command": " ".join(["lic"] + args[len(command):-2]), "trials": trials,
             "wall_median_s": _median(walls), "wall_runs_s": walls,
+            "cpu_median_s": _median(cpus), "cpu_runs_s": cpus,
             "peak_mb_median": _median(peaks), "peak_mb_max": max(peaks), "peak_mb_runs": peaks}
 
 
@@ -309,6 +319,57 @@ def bench_profile(scenario, paths) -> dict:
             "top_functions": [{"function": name, "tottime_s": t} for t, name in top]}
 
 
+def bench_split(scenario, paths, reps: int, bare: dict) -> dict:
+    """Benchmark 5 without a profiler: the FMU trial's process time against its parts.
+
+    The plant core replaying the trial's torques, the controller core replaying its
+    measurements, and the trial's FMI calls priced at the bare pythonfmu call costs
+    (:func:`bench_bare_call`); what is left is the adapters' Python and the master loop.
+    """
+    from lic_controller.memory import MemoryStore
+    from lic.master import CoSimulation
+    from lic.reference_run import make_controller
+    from scara_plant.plant import ScaraPlant
+
+    heights = scenario.contact_heights()
+    h, n = scenario.grid.step_size, scenario.grid.samples
+    cosim = CoSimulation(paths["controller"], paths["plant"],
+                         controller_name=f"bench-split-{os.getpid()}", algorithm=scenario.master)
+    fmu, plant, controller = [], [], []
+    try:
+        rec = cosim.run_trial(scenario, 0, heights[0])   # warm-up, and the inputs to replay
+        torques = rec.T.tolist()
+        x, xd, f = rec.X.tolist(), rec.Xdot.tolist(), rec.F.tolist()
+        for k in range(1, reps + 1):
+            cpu = time.process_time()
+            cosim.run_trial(scenario, k, heights[0])
+            fmu.append(time.process_time() - cpu)
+
+            core = ScaraPlant(scenario.robot, scenario.environment_for(heights[0]),
+                              scenario.trajectory.initial_position())
+            cpu = time.process_time()
+            for j in range(n):
+                core.set_torque(torques[j])
+                core.acceleration
+                core.step(h)
+            plant.append(time.process_time() - cpu)
+
+            ctrl = make_controller(scenario, store=MemoryStore(), key=f"bench-split-{k}")
+            cpu = time.process_time()
+            for j in range(n):
+                ctrl.step(x[j], xd[j], f[j])
+            controller.append(time.process_time() - cpu)
+    finally:
+        cosim.close()
+    calls = (2 * bare["doStep_us"] + 2 * bare["getReal_9_us"] + bare["setReal_9_us"]
+             + bare["getReal_3_us"] + bare["setReal_3_us"]) * 1e-6 * n
+    out = {"fmu_trial_cpu_s": _median(fmu), "plant_core_s": _median(plant),
+           "controller_core_s": _median(controller), "bare_fmi_calls_s": calls}
+    out["adapters_and_master_s"] = (out["fmu_trial_cpu_s"] - out["plant_core_s"]
+                                    - out["controller_core_s"] - calls)
+    return out
+
+
 def bench_bare_call(reps: int, build_root: Path) -> dict:
     """The cost of bare pythonfmu calls: an FMU whose ``doStep`` does nothing and whose
     variables are plain list entries (``benchmarks/bare_fmu/BareSlave.py``)."""
@@ -335,13 +396,14 @@ def bench_bare_call(reps: int, build_root: Path) -> dict:
     number = 20000
 
     def per_call(fn):
+        # CPU time of this thread (not the time it waits for a core), best of the runs
         runs = []
         for _ in range(max(reps, 3)):
-            start = time.perf_counter()
+            start = time.thread_time()
             for _ in range(number):
                 fn()
-            runs.append((time.perf_counter() - start) / number)
-        return _median(runs)
+            runs.append((time.thread_time() - start) / number)
+        return min(runs)
 
     result = {"doStep_us": per_call(lambda: step(comp, 0.0, 0.01, 1)) * 1e6}
     for n in (0, 1, 3, 9):
@@ -361,7 +423,7 @@ def _fmt(x, digits=3):
 
 
 def table(results: dict) -> str:
-    rows = [("benchmark", "median", "goal", "")]
+    rows = [("benchmark", "median wall (cpu)", "goal", "")]
     tr = results.get("trials", {})
     n = results.get("samples", 3600)
 
@@ -370,24 +432,24 @@ def table(results: dict) -> str:
 
     if "fmu" in tr:
         v = tr["fmu"]["median_s"]
-        rows.append((f"1  FMU trial, fmpy master ({n} steps)", f"{_fmt(v)} s", f"<= {GOALS['fmu_trial_s']} s",
+        rows.append((f"1  FMU trial, fmpy master ({n} steps)", f"{_fmt(v)} s ({_fmt(tr['fmu']['cpu_median_s'])})", f"<= {GOALS['fmu_trial_s']} s",
                      ok(v, GOALS["fmu_trial_s"])))
     if "in-process" in tr:
-        rows.append((f"2  in-process trial, same cores", f"{_fmt(tr['in-process']['median_s'])} s", "", ""))
+        rows.append((f"2  in-process trial, same cores", f"{_fmt(tr['in-process']['median_s'])} s ({_fmt(tr['in-process']['cpu_median_s'])})", "", ""))
     if "ratio_fmu_over_in_process" in tr:
         v = tr["ratio_fmu_over_in_process"]
-        rows.append(("   ratio (1)/(2)", _fmt(v, 2), f"<= {GOALS['ratio_fmu_over_in_process']}",
+        rows.append(("   ratio (1)/(2)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_in_process_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_in_process']}",
                      ok(v, GOALS["ratio_fmu_over_in_process"])))
     if "ecospy" in tr:
-        rows.append((f"3  ecospy trial, same FMUs", f"{_fmt(tr['ecospy']['median_s'])} s", "", ""))
+        rows.append((f"3  ecospy trial, same FMUs", f"{_fmt(tr['ecospy']['median_s'])} s ({_fmt(tr['ecospy']['cpu_median_s'])})", "", ""))
     if "ratio_fmu_over_ecospy" in tr:
         v = tr["ratio_fmu_over_ecospy"]
-        rows.append(("   ratio (1)/(3)", _fmt(v, 2), f"<= {GOALS['ratio_fmu_over_ecospy']}",
+        rows.append(("   ratio (1)/(3)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_ecospy_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_ecospy']}",
                      ok(v, GOALS["ratio_fmu_over_ecospy"])))
     run = results.get("lic_run")
     if run:
         v, m = run["wall_median_s"], run["peak_mb_max"]
-        rows.append((f"4  lic run, {run['trials']} trials, wall", f"{_fmt(v, 2)} s",
+        rows.append((f"4  lic run, {run['trials']} trials", f"{_fmt(v, 2)} s ({_fmt(run['cpu_median_s'], 2)})",
                      f"< {GOALS['lic_run_30_wall_s']} s", ok(v, GOALS["lic_run_30_wall_s"])))
         rows.append(("   lic run, peak memory (max RSS)", f"{m:.0f} MB", f"< {GOALS['lic_run_30_peak_mb']:.0f} MB",
                      ok(m, GOALS["lic_run_30_peak_mb"])))
@@ -402,6 +464,15 @@ def table(results: dict) -> str:
         rows.append(("   bare pythonfmu call: doStep / getReal(9) / setReal(9)",
                      f"{bare['doStep_us']:.2f} / {bare['getReal_9_us']:.2f} / {bare['setReal_9_us']:.2f} us",
                      "", ""))
+    split = results.get("split")
+    if split:
+        total = split["fmu_trial_cpu_s"]
+        rows.append((f"5b the FMU trial without profiler (process time {_fmt(total)} s)", "s (share)", "", ""))
+        for key, label in (("plant_core_s", "plant core (replayed torques)"),
+                           ("controller_core_s", "controller core (replayed inputs)"),
+                           ("bare_fmi_calls_s", "FMI calls at the bare pythonfmu cost (7 per step)"),
+                           ("adapters_and_master_s", "rest: adapters' Python + master loop")):
+            rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines = ["  ".join(r[i].ljust(widths[i]) for i in range(4)).rstrip() for r in rows]
     lines.insert(1, "-" * len(lines[0]))
@@ -436,6 +507,7 @@ def main(argv=None) -> int:
         results["profile"] = bench_profile(scenario, paths)
         with tempfile.TemporaryDirectory(prefix="lic-bench-bare-") as tmp:
             results["bare_call"] = bench_bare_call(args.reps, Path(tmp))
+        results["split"] = bench_split(scenario, paths, args.reps, results["bare_call"])
     print(table(results))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
