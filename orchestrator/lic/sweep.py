@@ -1038,7 +1038,7 @@ def plot_sweep(table, parameters, path) -> Path | None:
     params = [p for p in parameters if p in table.columns]
     numeric = [p for p in params if _numeric(table[p])]
     fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    fig.subplots_adjust(left=0.06, right=0.98, bottom=0.16, top=0.84, wspace=0.38)
+    fig.subplots_adjust(left=0.06, right=0.95, bottom=0.16, top=0.84, wspace=0.42)
     if len(params) == 1:
         key = params[0]
         x = table[key].to_numpy(dtype=float) if key in numeric else np.arange(len(table))
