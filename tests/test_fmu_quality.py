@@ -213,7 +213,11 @@ def test_serialized_state_restores_in_a_new_instance(fmus, short):
         pair.run(0, 600)
         pair.start(reset=True)
         pair.run(0, 300)
-        blobs = [fmu.serializeFMUstate(fmu.getFMUstate()) for fmu in (pair.c, pair.p)]
+        blobs = []
+        for fmu in (pair.c, pair.p):
+            state = fmu.getFMUstate()
+            blobs.append(fmu.serializeFMUstate(state))
+            fmu.freeFMUstate(state)
         first = pair.run(300, 600)
     finally:
         pair.close()
@@ -225,7 +229,9 @@ def test_serialized_state_restores_in_a_new_instance(fmus, short):
     other = _Pair(fmus, short, "target")                   # new instances, other names, not initialised
     try:
         for fmu, blob in zip((other.c, other.p), blobs):
-            fmu.setFMUstate(fmu.deSerializeFMUstate(blob))
+            state = fmu.deSerializeFMUstate(blob)
+            fmu.setFMUstate(state)
+            fmu.freeFMUstate(state)
         np.testing.assert_array_equal(other.run(300, 600), first)
         assert other.trial() == 2
     finally:
