@@ -44,11 +44,15 @@ def get_real(self, vrs):
     """``Fmi2Slave.get_real`` with the indexed variables read directly."""
     index = self._real_read
     values = []
+    name = vector = None
     for vr in vrs:
         target = index.get(vr)
         if target is None:
             return Fmi2Slave.get_real(self, vrs)
-        values.append(getattr(self, target[0])[target[1]])
+        if target[0] is not name:  # each vector is fetched once per request
+            name = target[0]
+            vector = getattr(self, name)
+        values.append(vector[target[1]])
     return values
 
 
@@ -61,5 +65,9 @@ def set_real(self, vrs, values):
         if target is None:
             return Fmi2Slave.set_real(self, vrs, values)
         targets.append(target)
-    for (name, entry), value in zip(targets, values):
-        getattr(self, name)[entry] = value
+    name = vector = None
+    for target, value in zip(targets, values):
+        if target[0] is not name:
+            name = target[0]
+            vector = getattr(self, name)
+        vector[target[1]] = value
