@@ -77,7 +77,7 @@ def test_default_experiment_is_the_paper_trial(fmu):
 def test_documentation_is_bundled(fmu):
     with zipfile.ZipFile(fmu) as zf:
         html = zf.read("documentation/index.html").decode("utf-8")
-    assert "Variables" in html
+    assert "Variables" in html and "FMU state" in html
     if "Controller" in fmu.name:
         assert "Memory across reset" in html and "memory_file" in html
 
