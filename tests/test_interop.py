@@ -216,6 +216,29 @@ def test_engine_learned_profile_equals_ours(engines, engine):
     assert other.gains == ours.gains
 
 
+@pytest.mark.parametrize("algorithm, delay", [("gauss-seidel", 0), ("jacobi", 1)])
+def test_jacobi_delays_the_torque_one_sample(fmus, algorithm, delay):
+    """Replaying the recorded torques through the plant core: Gauss-Seidel applies T_j over
+    [t_j, t_j+1), Jacobi applies T_j-1 (T_-1 = 0)."""
+    from scara_plant.plant import ScaraPlant
+
+    sc = default_scenario().with_overrides({"trial": {"samples": 400}})
+    height = sc.contact_heights()[0]
+    name = f"delay-{algorithm}"
+    default_store.forget(name)
+    with CoSimulation(fmus["controller"], fmus["plant"], controller_name=name,
+                      algorithm=algorithm) as cs:
+        rec = cs.run_trial(sc, 0, height, learning=False)
+    default_store.forget(name)
+    torques = np.vstack([np.zeros((delay, 3)), rec.T])[:sc.grid.samples]
+    plant = ScaraPlant(sc.robot, sc.environment_for(height), sc.trajectory.initial_position())
+    replay = [list(plant.q)]
+    for tau in torques[:-1]:
+        plant.step(sc.grid.step_size, tau.tolist())
+        replay.append(list(plant.q))
+    np.testing.assert_allclose(np.array(replay), rec.X, rtol=0, atol=1e-12)
+
+
 def test_ssp_structure(ssp_file, scenario):
     from fmpy.ssp.ssd import read_ssd
 
