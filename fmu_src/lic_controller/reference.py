@@ -16,6 +16,8 @@ import numpy as np
 
 from .parameters import ParameterError
 
+_SAMPLED: dict = {}  # (trajectory, times) -> (X_d, Ẋ_d, Ẍ_d) of ReferenceTrajectory.sample
+
 
 def _blend(t: float, duration: float) -> tuple[float, float, float]:
     """``p, dp/dt, d2p/dt2`` of the quintic blend at time ``t`` over ``[0, duration]``."""
@@ -95,9 +97,22 @@ class ReferenceTrajectory:
                 [ddz, d2 * ddp, d3 * ddp])
 
     def sample(self, times) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``X_d, Ẋ_d, Ẍ_d`` at the given times, each of shape ``(len(times), 3)``."""
-        rows = [self.at(float(t)) for t in np.asarray(times, dtype=float)]
-        return tuple(np.array([r[i] for r in rows], dtype=float).reshape(-1, 3) for i in range(3))
+        """``X_d, Ẋ_d, Ẍ_d`` at the given times, each of shape ``(len(times), 3)``.
+
+        The last few samplings are kept (an FMU rebuilds its controller at every
+        ``fmi2Reset``, on the same grid): the caller gets fresh copies of the same values.
+        """
+        times = np.asarray(times, dtype=float)
+        key = (self, times.shape, times.tobytes())
+        cached = _SAMPLED.get(key)
+        if cached is None:
+            rows = [self.at(float(t)) for t in times.ravel()]
+            cached = tuple(np.array([r[i] for r in rows], dtype=float).reshape(-1, 3)
+                           for i in range(3))
+            if len(_SAMPLED) >= 8:
+                _SAMPLED.clear()
+            _SAMPLED[key] = cached
+        return tuple(a.copy() for a in cached)
 
     def initial_position(self) -> list[float]:
         """``X_d(0)``: where the robot starts each trial."""
