@@ -5,6 +5,7 @@ Run from the project folder (FMUs are built into ``build/`` first if needed)::
     .venv/bin/python benchmarks/run.py                 # all five, 5 repetitions
     .venv/bin/python benchmarks/run.py --reps 9 --json benchmarks/results.json
     .venv/bin/python benchmarks/run.py --only 1,2,3    # a subset
+    .venv/bin/python benchmarks/run.py --from-json benchmarks/results.json --markdown
 
 The benchmarks (numbering of issue 6):
 
@@ -298,10 +299,11 @@ def bench_profile(scenario, paths) -> dict:
         heights = scenario.contact_heights()
         cosim.run_trial(scenario, 0, heights[0])   # warm-up
         for fmu in (cosim.controller, cosim.plant):
-            for attr in ("_get_real_p", "_set_real_p", "_do_step"):
-                name = {"_get_real_p": "fmi2GetReal", "_set_real_p": "fmi2SetReal",
-                        "_do_step": "fmi2DoStep"}[attr]
-                setattr(fmu, attr, _Timed.wrap(getattr(fmu, attr), name))
+            for attr, name in (("_get_real_p", "fmi2GetReal"), ("_set_real_p", "fmi2SetReal"),
+                               ("_get_real", "fmi2GetReal"), ("_set_real", "fmi2SetReal"),
+                               ("_do_step", "fmi2DoStep")):
+                if hasattr(fmu, attr):
+                    setattr(fmu, attr, _Timed.wrap(getattr(fmu, attr), name))
         profiler = cProfile.Profile()
         profiler.enable()
         cosim.run_trial(scenario, 1, heights[1 % len(heights)])
@@ -422,7 +424,7 @@ def _fmt(x, digits=3):
     return f"{x:.{digits}f}"
 
 
-def table(results: dict) -> str:
+def table(results: dict, markdown: bool = False) -> str:
     rows = [("benchmark", "median wall (cpu)", "goal", "")]
     tr = results.get("trials", {})
     n = results.get("samples", 3600)
@@ -473,6 +475,10 @@ def table(results: dict) -> str:
                            ("bare_fmi_calls_s", "FMI calls at the bare pythonfmu cost (7 per step)"),
                            ("adapters_and_master_s", "rest: adapters' Python + master loop")):
             rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
+    if markdown:
+        lines = ["| " + " | ".join(c.strip() for c in r) + " |" for r in rows]
+        lines.insert(1, "|---|---|---|---|")
+        return "\n".join(lines)
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     lines = ["  ".join(r[i].ljust(widths[i]) for i in range(4)).rstrip() for r in rows]
     lines.insert(1, "-" * len(lines[0]))
@@ -486,8 +492,14 @@ def main(argv=None) -> int:
     parser.add_argument("--only", default="1,2,3,4,5", help="comma-separated benchmarks to run")
     parser.add_argument("--build-dir", default=str(ROOT / "build"), help="where the FMUs are (built if needed)")
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
+    parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
+    parser.add_argument("--from-json", metavar="FILE",
+                        help="print the table of a JSON file written before (runs nothing)")
     args = parser.parse_args(argv)
     which = {int(x) for x in args.only.split(",") if x.strip()}
+    if args.from_json:
+        print(table(json.loads(Path(args.from_json).read_text()), args.markdown))
+        return 0
 
     from lic.build import build_fmus
     from lic.scenario import default_scenario
@@ -508,7 +520,7 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory(prefix="lic-bench-bare-") as tmp:
             results["bare_call"] = bench_bare_call(args.reps, Path(tmp))
         results["split"] = bench_split(scenario, paths, args.reps, results["bare_call"])
-    print(table(results))
+    print(table(results, args.markdown))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
         print(f"written: {args.json}")
