@@ -84,26 +84,117 @@ def test_stiff_environment_is_not_monotonic(default_report):
     assert default_report["joints"]["theta2"]["contact@500000"]["verdict"] == "monotonic"
 
 
-def test_free_motion_contraction_matches_cosim_within_10_percent():
-    """The z axis (linear without friction): predicted ||G z_k||/||z_k|| equals the co-simulation's.
+SHORT = {"trial": {"samples": 600}}                     # 2.46 s of the reference (33)
 
-    The θ joints are not checked: their SISO time-invariant model leaves out the θ2-θ3
-    coupling through M(q) and its variation along the reference, which dominate the tiny
-    errors left after one trial (see docs/analysis.md).
+
+def _ratios(z_pred, z_k, z_next, joint):
+    """Predicted and measured per-trial contraction ``||z_{k+1}|| / ||z_k||`` (samples 1..)."""
+    norm = np.linalg.norm(z_k[1:, joint])
+    return (np.linalg.norm(z_pred[1:, joint]) / norm, np.linalg.norm(z_next[1:, joint]) / norm)
+
+
+def test_free_motion_contraction_matches_fmu_cosim_within_10_percent(fmus):
+    """Predicted ``||G z_k|| / ||z_k||`` equals the FMU co-simulation's for z1, θ2, θ3.
+
+    Free motion without friction, a 600-sample trial. The time-varying lifted model
+    (linearised along the reference, coupled through M(q)) predicts ``z_{k+1}`` itself; the
+    per-joint SISO model fails on θ3 because it leaves out the θ2-θ3 coupling (the cause of
+    the mismatch), and the coupled time-invariant model gets the contraction within 10%.
     """
-    s = default_scenario().with_overrides(FREE_NO_FRICTION)
-    records = run_in_process(s, trials=5)
-    for j in (0,):
-        lin = an.joint_linearization(s, an.Mode("free", 0.0), j)
-        loops = an.closed_loop(s, lin, j)
-        lifted = an.LiftedLearning(an.markov_parameters(loops["learning"], s.grid.samples),
-                                   float(s.gains.learning_gain[j]), s.gains.lead, loops["delay"])
-        for k in range(len(records) - 1):
-            zk, zn = records[k].z[1:, j], records[k + 1].z[1:, j]
-            predicted = np.linalg.norm(lifted.apply(zk)) / np.linalg.norm(zk)
-            measured = np.linalg.norm(zn) / np.linalg.norm(zk)
-            assert measured < 1.0
-            assert abs(predicted - measured) <= 0.10 * measured, (j, k, predicted, measured)
+    s = default_scenario().with_overrides({**FREE_NO_FRICTION, **SHORT})
+    records = run_scenario(s, trials=4, engine="fmu", build_dir=fmus["controller"].parent).records
+    free = an.Mode("free", 0.0)
+    model = an.time_varying_model(s, free)
+    coupled_loop = an.coupled_closed_loop(s, an.coupled_linearization(s, free))
+    coupled = an.LiftedLearningMIMO(an.markov_blocks(coupled_loop["learning"], s.grid.samples),
+                                    s.gains.learning_gain[1:], s.gains.lead, coupled_loop["delay"])
+    siso = []
+    for j in range(3):
+        loops = an.closed_loop(s, an.joint_linearization(s, free, j), j)
+        siso.append(an.LiftedLearning(an.markov_parameters(loops["learning"], s.grid.samples),
+                                      float(s.gains.learning_gain[j]), s.gains.lead, loops["delay"]))
+    for k in range(len(records) - 1):
+        zk, zn = records[k].z, records[k + 1].z
+        predicted = model.predict(zk)
+        for j in range(3):
+            pred, meas = _ratios(predicted, zk, zn, j)
+            assert meas < 1.0
+            assert abs(pred - meas) <= 0.10 * meas, (an.JOINTS[j], k, pred, meas)
+            # the predicted next error itself, sample by sample
+            assert np.linalg.norm(predicted[1:, j] - zn[1:, j]) <= 0.10 * np.linalg.norm(zn[1:, j])
+        pc = np.column_stack([zk[:, 0], coupled.predict(zk[:, 1:])])
+        for j in (1, 2):
+            pred, meas = _ratios(pc, zk, zn, j)
+            assert abs(pred - meas) <= 0.10 * meas, ("coupled", an.JOINTS[j], k, pred, meas)
+        # per-joint SISO: the z axis is exact, θ3 misses its coupling to θ2 by far
+        ps = np.column_stack([np.concatenate([[0.0], siso[j].apply(zk[1:, j])]) for j in range(3)])
+        pred, meas = _ratios(ps, zk, zn, 0)
+        assert pred == pytest.approx(meas, rel=1e-6)
+        pred, meas = _ratios(ps, zk, zn, 2)
+        assert pred < 0.5 * meas, (k, pred, meas)
+
+
+def test_free_motion_contraction_with_coulomb_friction_needs_the_time_varying_model(fmus):
+    """With the default friction the Coulomb slope changes along the reference (large near
+    zero velocity): the time-varying model with ``coulomb="slope"`` predicts the θ joints'
+    contraction within 10%; one linearisation at mid-trial does not."""
+    s = default_scenario().with_overrides({"environment": {"contact_stiffness": 0.0}, **SHORT})
+    records = run_scenario(s, trials=3, engine="fmu", build_dir=fmus["controller"].parent).records
+    free = an.Mode("free", 0.0)
+    model = an.time_varying_model(s, free, coulomb="slope")
+    loop = an.coupled_closed_loop(s, an.coupled_linearization(s, free, coulomb="slope"))
+    coupled = an.LiftedLearningMIMO(an.markov_blocks(loop["learning"], s.grid.samples),
+                                    s.gains.learning_gain[1:], s.gains.lead, loop["delay"])
+    for k in range(len(records) - 1):
+        zk, zn = records[k].z, records[k + 1].z
+        predicted = model.predict(zk)
+        pc = np.column_stack([zk[:, 0], coupled.predict(zk[:, 1:])])
+        for j in (1, 2):
+            pred, meas = _ratios(predicted, zk, zn, j)
+            assert abs(pred - meas) <= 0.10 * meas, (an.JOINTS[j], k, pred, meas)
+            pred_ti, _ = _ratios(pc, zk, zn, j)
+            assert abs(pred_ti - meas) > 0.10 * meas, (an.JOINTS[j], k, pred_ti, meas)
+
+
+def test_time_varying_lifted_map_is_consistent():
+    """``Gᵀ`` is the adjoint of ``G``; ``ρ(G)`` from the diagonal blocks equals the dense
+    matrix's; the coupled time-invariant map likewise; short trial in contact."""
+    s = default_scenario().with_overrides({"trial": {"samples": 40},
+                                           "environment": {"contact_height": 0.0}})
+    rng = np.random.default_rng(3)
+    model = an.time_varying_model(s, an.Mode("contact", s.environment.contact_stiffness))
+    loop = an.coupled_closed_loop(s, an.coupled_linearization(s, an.Mode("free", 0.0)))
+    coupled = an.LiftedLearningMIMO(an.markov_blocks(loop["learning"], 40),
+                                    s.gains.learning_gain[1:], 1, loop["delay"])
+    for op in (model, model.restricted((1, 2)), coupled):
+        x, y = rng.standard_normal(op.shape), rng.standard_normal(op.shape)
+        assert np.sum(op.apply(x) * y) == pytest.approx(np.sum(x * op.apply_transpose(y)), rel=1e-10)
+        n = int(np.prod(op.shape))
+        dense = np.column_stack([op.apply(e.reshape(op.shape)).ravel() for e in np.eye(n)])
+        # block lower triangular (lead 1 = delay): ρ is that of its diagonal blocks (the dense
+        # eigvals of such a nearly defective matrix are not accurate enough to compare with)
+        rows, p = op.shape
+        blocks = dense.reshape(rows, p, rows, p)
+        assert all(np.all(np.abs(blocks[r, :, c, :]) < 1e-12) for r in range(rows) for c in range(r + 1, rows))
+        diag = max(np.max(np.abs(np.linalg.eigvals(blocks[r, :, r, :]))) for r in range(rows))
+        assert op.spectral_radius() == pytest.approx(diag, rel=1e-10)
+        # power iteration: a lower bound of ||G||_2, converged to within 1% here
+        exact = np.linalg.norm(dense, 2)
+        assert 0.99 * exact <= op.power_norms(1)[0] <= exact * (1 + 1e-12)
+
+
+def test_report_has_the_coupled_loop_and_the_time_varying_option(default_report):
+    c = default_report["coupled"]["free"]
+    assert c["joints"] == ["theta2", "theta3"] and c["closed_loop_stable"]
+    assert c["verdict"] == "monotonic" and c["spectral_radius"] < c["lifted_norm"] < 1.0
+    assert c["monotonic_bound"] == pytest.approx(c["lifted_norm"], rel=0.01)
+    assert "time_varying" not in default_report
+    short = default_scenario().with_overrides(SHORT)
+    tv = an.analyze(short, trials=2, time_varying=True, stride=2)["time_varying"]
+    for mode in ("free", "contact"):
+        for group in an.GROUPS:
+            e = tv[mode][group]
+            assert e["verdict"] == "monotonic" and e["spectral_radius"] < e["lifted_norm"] < 1.0
 
 
 def test_lifted_operator_equals_core_update_and_dense_matrix():

@@ -513,28 +513,12 @@ class LiftedLearning:
         vals = eigs(op, k=1, which="LM", return_eigenvectors=False, tol=1e-8, maxiter=5000)
         return float(np.max(np.abs(vals)))
 
-    def power_norms(self, trials: int, tol: float = 1e-5, max_iter: int = 60) -> np.ndarray:
-        """``||G^k||_2`` for ``k = 1 .. trials`` (power iteration on ``(G^k)ᵀ G^k``, warm-started)."""
-        rng = np.random.default_rng(0)
-        v = rng.standard_normal(self.size)
-        v /= np.linalg.norm(v)
-        norms = np.empty(trials)
-        for k in range(1, trials + 1):
-            sigma = 0.0
-            for _ in range(max_iter):
-                u = v
-                for _ in range(k):
-                    u = self.apply(u)
-                new = float(np.linalg.norm(u))
-                for _ in range(k):
-                    u = self.apply_transpose(u)
-                v = u / np.linalg.norm(u)
-                if abs(new - sigma) <= tol * new:
-                    sigma = new
-                    break
-                sigma = new
-            norms[k - 1] = sigma
-        return norms
+    def power_norms(self, trials: int, tol: float = 1e-5, max_iter: int = 60,
+                    stop_below_one: bool = False) -> np.ndarray:
+        """``||G^k||_2`` for ``k = 1 .. trials`` (power iteration on ``(G^k)ᵀ G^k``, warm-started;
+        with ``stop_below_one`` only ``||G||`` when it is < 1, see :func:`_power_norms`)."""
+        return _power_norms(self.apply, self.apply_transpose, self.size, trials, tol, max_iter,
+                            stop_below_one)
 
 
 def loop_gain_response(loops: dict, learning_gain: float, lead: int, step_size: float,
@@ -599,7 +583,7 @@ def learning_convergence(scenario: Scenario, joint: int, loops: dict, trials: in
     lifted = LiftedLearning(markov, lg, gains.lead, loops["delay"])
     literal = LiftedLearning(markov, lg, 0, loops["delay"])
     rho = lifted.spectral_radius()
-    norms = lifted.power_norms(max(1, int(trials)))
+    norms = lifted.power_norms(max(1, int(trials)), stop_below_one=True)
     freq = freq or loop_gain_response(loops, lg, gains.lead, scenario.grid.step_size)
     peak = int(np.argmax(norms))
     verdict = _verdict(rho, norms[0])
@@ -656,6 +640,540 @@ def _suggestion(scenario: Scenario, joint: int, res: dict, freq: dict, loops: di
         cut = freq["frequency_hz"][int(np.argmax(above))]
         hints.append(f"a Q-filter on the update with cut-off below {cut:.3g} Hz")
     return "; ".join(hints) if hints else "no simple fix found: lower beta and raise k1"
+
+
+# --------------------------------------------------------------------------------------
+# the coupled θ2-θ3 loop (time-invariant, MIMO) and the time-varying lifted model
+# --------------------------------------------------------------------------------------
+COUPLED_JOINTS = (1, 2)
+"""θ2 and θ3: coupled through the inertia matrix ``M(q)`` of (29) (``m23 ≠ 0``); z1 is not
+(``m12 = m13 = 0`` and ``v1`` does not depend on θ), so its SISO loop is exact."""
+
+GROUPS = {"z1": (0,), "theta2+theta3": COUPLED_JOINTS}
+"""Joint groups whose learning maps are independent in the plant core (29)-(30)."""
+
+
+def reference_torque(robot, env: EnvironmentParameters, q, qd, qdd) -> np.ndarray:
+    """Torque that makes the plant core accelerate as ``q̈`` at ``(q, q̇)``: inverse dynamics.
+
+    ``τ = M(q) (q̈ - q̈(q, q̇, τ=0))`` from :func:`~scara_plant.dynamics.accelerations` (affine in
+    ``τ``) and :func:`~scara_plant.dynamics.inertia_matrix`; shape (3,) [N, N m, N m].
+    """
+    free = np.array(accelerations(robot, env, list(q), list(qd), [0.0, 0.0, 0.0])[0])
+    return np.array(inertia_matrix(robot, q[2])) @ (np.asarray(qdd, dtype=float) - free)
+
+
+def plant_jacobian(robot, env: EnvironmentParameters, q, qd, qdd) -> dict:
+    """Linearisation of the plant core (29)-(30) with (6) about ``(q, q̇)`` and its torque.
+
+    Central differences of :func:`~scara_plant.dynamics.accelerations` at the torque of
+    :func:`reference_torque` (the state moves along ``q̈``).
+
+    Parameters
+    ----------
+    robot : ScaraParameters
+    env : EnvironmentParameters
+    q, qd, qdd : sequence of 3 float
+        Linearisation point ``q, q̇`` [m, rad; m/s, rad/s] and acceleration ``q̈``.
+
+    Returns
+    -------
+    dict
+        ``state``: ``∂q̈/∂(q, q̇)``, shape (3, 6) [1/s², 1/s]; ``input``: ``∂q̈/∂τ = M(q)⁻¹``,
+        shape (3, 3); ``force``: ``∂f1/∂(q, q̇)`` of the measured contact force, shape (6,).
+    """
+    tau = list(reference_torque(robot, env, q, qd, qdd))
+    point = [float(v) for v in q] + [float(v) for v in qd]
+    state = np.empty((3, 6))
+    force = np.empty(6)
+    for i in range(6):
+        d = 1e-7 if i < 3 else 1e-6
+        hi, lo = list(point), list(point)
+        hi[i] += d
+        lo[i] -= d
+        ahi, fhi = accelerations(robot, env, hi[:3], hi[3:], tau)
+        alo, flo = accelerations(robot, env, lo[:3], lo[3:], tau)
+        state[:, i] = (np.array(ahi) - np.array(alo)) / (2 * d)
+        force[i] = (fhi - flo) / (2 * d)
+    return {"state": state, "input": np.linalg.inv(inertia_matrix(robot, q[2])), "force": force}
+
+
+def coupled_linearization(scenario: Scenario, mode: Mode, joints=COUPLED_JOINTS,
+                          at_time: float | None = None, coulomb: str = "ignore") -> dict:
+    """Multivariable linearisation of the plant core for ``joints`` about the reference at t*.
+
+    Unlike :func:`joint_linearization` it keeps the couplings between the joints: the
+    off-diagonal entries of ``M(q)⁻¹`` and the Coriolis/centrifugal and ``∂M/∂θ3`` terms.
+
+    Returns
+    -------
+    dict
+        ``A`` (2n, 2n) and ``B`` (2n, n) of ``d/dt [δq, δq̇] = A [δq, δq̇] + B δτ``, ``force``
+        (2n,) ``∂F/∂[δq, δq̇]`` of the measured force on the first joint of ``joints`` when it
+        is z1 (else zeros), ``joints``, ``time`` t*.
+    """
+    t = linearization_time(scenario, at_time)
+    robot = _analysis_robot(scenario, coulomb)
+    xd, xd_dot, xd_ddot = scenario.trajectory.at(t)
+    env = _mode_environment(scenario, mode, xd[0])
+    jac = plant_jacobian(robot, env, xd, xd_dot, xd_ddot)
+    idx = list(joints)
+    cols = idx + [3 + i for i in idx]
+    n = len(idx)
+    a = np.zeros((2 * n, 2 * n))
+    a[:n, n:] = np.eye(n)
+    a[n:, :] = jac["state"][np.ix_(idx, cols)]
+    b = np.vstack([np.zeros((n, n)), jac["input"][np.ix_(idx, idx)]])
+    force = jac["force"][cols] if CONTACT_JOINT in idx else np.zeros(2 * n)
+    return {"A": a, "B": b, "force": force, "joints": tuple(idx), "time": t}
+
+
+def coupled_closed_loop(scenario: Scenario, lin: dict) -> dict:
+    """The sampled multivariable loop of ``lin["joints"]`` (diagonal controller), as the FMUs run it.
+
+    python-control systems: the ZOH-sampled plant ``(A, B)`` with outputs ``x_i, v_i`` and the
+    force, one compensator (16) per joint (:func:`compensator_system`), ``T_i = k1_i z_i + m_i``.
+
+    Returns
+    -------
+    dict
+        ``learning``: ``P`` from ``m`` (n inputs) to ``z`` (n outputs); ``delay`` as in
+        :func:`closed_loop`; ``joints``.
+    """
+    h = scenario.grid.step_size
+    idx = lin["joints"]
+    n = len(idx)
+    jacobi = scenario.master == "jacobi"
+    names = [JOINTS[i] for i in idx]
+    c = np.vstack([np.eye(2 * n), lin["force"][None, :]])
+    outs = [f"x_{s}" for s in names] + [f"v_{s}" for s in names] + ["F"]
+    plant = ct.c2d(ct.ss(lin["A"], lin["B"], c, np.zeros((2 * n + 1, n))), h, "zoh")
+    plant = ct.ss(plant.A, plant.B, plant.C, plant.D, h, inputs=[f"tau_{s}" for s in names],
+                  outputs=outs, name="plant")
+    parts = [plant]
+    for i, s in zip(idx, names):
+        comp = compensator_system(scenario, i)
+        force = "F" if i == CONTACT_JOINT else f"F0_{s}"
+        parts.append(ct.ss(comp.A, comp.B, comp.C, comp.D, h, inputs=[f"e_{s}", f"edot_{s}", force],
+                           outputs=[f"z_{s}"], name=f"comp_{s}"))
+        parts.append(ct.ss([], [], [], -np.eye(2), h, inputs=[f"x_{s}", f"v_{s}"],
+                           outputs=[f"e_{s}", f"edot_{s}"], name=f"neg_{s}"))
+        drive = f"T_{s}" if jacobi else f"tau_{s}"
+        parts.append(ct.ss([], [], [], [[float(scenario.gains.k1[i]), 1.0]], h,
+                           inputs=[f"z_{s}", f"m_{s}"], outputs=[drive], name=f"law_{s}"))
+        if jacobi:
+            parts.append(ct.ss([[0.0]], [[1.0]], [[1.0]], [[0.0]], h, inputs=[f"T_{s}"],
+                               outputs=[f"tau_{s}"], name=f"exchange_{s}"))
+        if i != CONTACT_JOINT:
+            parts.append(ct.ss([], [], [], np.zeros((1, 1)), h, inputs=[f"unused_{s}"],
+                               outputs=[f"F0_{s}"], name=f"noforce_{s}"))
+    learning = ct.interconnect(parts, inplist=[f"m_{s}" for s in names],
+                               outlist=[f"z_{s}" for s in names], inputs=[f"m_{s}" for s in names],
+                               outputs=[f"z_{s}" for s in names], name="P", check_unused=False)
+    return {"learning": learning, "delay": 2 if jacobi else 1, "joints": tuple(idx)}
+
+
+def markov_blocks(system: ct.StateSpace, samples: int) -> np.ndarray:
+    """``[D, CB, CAB, ...]`` of a square discrete MIMO system, shape (N, p, p)."""
+    resp = ct.impulse_response(system, T=np.arange(samples) * system.dt, squeeze=False)
+    out = np.asarray(resp.outputs, dtype=float) * system.dt        # (p, m, N)
+    return np.moveaxis(out, -1, 0)
+
+
+def _power_norms(apply, apply_t, shape, trials: int, tol: float, max_iter: int,
+                 stop_below_one: bool = False) -> np.ndarray:
+    """``||G^k||_2``, ``k = 1 .. trials``, by power iteration on ``(G^k)ᵀ G^k`` (warm-started).
+
+    With ``stop_below_one`` only ``||G||`` is computed when it is < 1 (then
+    ``||G^k|| <= ||G||^k < 1`` for every k: no transient growth), shape (1,).
+    """
+    rng = np.random.default_rng(0)
+    v = rng.standard_normal(shape)
+    v /= np.linalg.norm(v)
+    norms = np.empty(trials)
+    for k in range(1, trials + 1):
+        if stop_below_one and k == 2 and norms[0] < 1.0:
+            return norms[:1]
+        sigma = 0.0
+        for _ in range(max_iter):
+            u = v
+            for _ in range(k):
+                u = apply(u)
+            new = float(np.linalg.norm(u))
+            for _ in range(k):
+                u = apply_t(u)
+            v = u / np.linalg.norm(u)
+            if abs(new - sigma) <= tol * new:
+                sigma = new
+                break
+            sigma = new
+        norms[k - 1] = sigma
+    return norms
+
+
+class _LiftedMap:
+    """Shared by the multivariable lifted maps: ``G = I + P Λ S`` on ``z[delay:]``, shape (N - delay, p).
+
+    Subclasses provide ``_p(u)`` (``P u`` for ``u`` of shape (N, p)), ``_pt(y)`` (``Pᵀ y``) and
+    ``_diagonal_blocks()`` (the p x p blocks ``∂z[r]/∂m[r - delay]``, shape (N, p, p), for
+    ``r >= delay``; the others unused).
+    """
+
+    samples: int
+    channels: int
+    delay: int
+    lead: int
+
+    def _setup(self, learning_gain, lead: int, delay: int):
+        self.gain = np.asarray(learning_gain, dtype=float).reshape(-1)
+        self.lead, self.delay = int(lead), int(delay)
+        self.index = lead_indices(self.samples, self.lead)
+
+    @property
+    def shape(self) -> tuple:
+        return (self.samples - self.delay, self.channels)
+
+    def apply(self, z):
+        """``G z`` for ``z`` of shape (N - delay, p): the next trial's ``z[delay:]``."""
+        full = np.zeros((self.samples, self.channels))
+        full[self.delay:] = z
+        return z + self._p(self.gain * full[self.index])[self.delay:]
+
+    def apply_transpose(self, y):
+        """``Gᵀ y``."""
+        full = np.zeros((self.samples, self.channels))
+        full[self.delay:] = y
+        back = self._pt(full)
+        out = np.empty_like(full)
+        for c in range(self.channels):                 # Sᵀ: scatter-add onto the lead indices
+            out[:, c] = np.bincount(self.index, weights=back[:, c], minlength=self.samples)
+        return y + self.gain * out[self.delay:]
+
+    def predict(self, z):
+        """The next trial's ``z`` (shape (N, p)) from this trial's: ``z[:delay]`` is kept."""
+        z = np.asarray(z, dtype=float)
+        out = z.copy()
+        out[self.delay:] = self.apply(z[self.delay:])
+        return out
+
+    def spectral_radius(self) -> float:
+        """``ρ(G)``: from the diagonal blocks when ``G`` is block lower triangular, else ARPACK."""
+        if self.lead < self.delay:
+            return 1.0
+        if self.lead == self.delay:
+            blocks = self._diagonal_blocks()[self.delay:]
+            g = np.eye(self.channels) + blocks * self.gain[None, None, :]
+            # the last sample's m reaches no z of the trial; its block is still ∂z[N-1]/∂m[N-2]
+            return float(np.max(np.abs(np.linalg.eigvals(g))))
+        n = int(np.prod(self.shape))
+        op = LinearOperator((n, n), matvec=lambda v: self.apply(v.reshape(self.shape)).ravel(),
+                            dtype=float)
+        vals = eigs(op, k=1, which="LM", return_eigenvectors=False, tol=1e-8, maxiter=5000)
+        return float(np.max(np.abs(vals)))
+
+    def power_norms(self, trials: int, tol: float = 1e-5, max_iter: int = 60,
+                    stop_below_one: bool = False) -> np.ndarray:
+        """``||G^k||_2`` for ``k = 1 .. trials`` (see :func:`_power_norms`)."""
+        return _power_norms(self.apply, self.apply_transpose, self.shape, trials, tol, max_iter,
+                            stop_below_one)
+
+
+class LiftedLearningMIMO(_LiftedMap):
+    """Time-invariant multivariable lifted map: ``P`` block lower-triangular Toeplitz.
+
+    Parameters
+    ----------
+    markov : ndarray, shape (N, p, p)
+        Markov blocks of ``P`` (:func:`markov_blocks`).
+    learning_gain : array_like, shape (p,)
+        ``βk1`` per joint (``Λ``).
+    lead, delay : int
+        As in :class:`LiftedLearning`.
+    """
+
+    def __init__(self, markov, learning_gain, lead: int, delay: int):
+        self.markov = np.asarray(markov, dtype=float)
+        self.samples, self.channels = self.markov.shape[0], self.markov.shape[1]
+        self._setup(learning_gain, lead, delay)
+        self._nfft = 1 << int(math.ceil(math.log2(2 * self.samples)))
+        self._pf = np.fft.rfft(self.markov, self._nfft, axis=0)
+
+    def _p(self, u):
+        spec = np.einsum("frc,fc->fr", self._pf, np.fft.rfft(u, self._nfft, axis=0))
+        return np.fft.irfft(spec, self._nfft, axis=0)[:self.samples]
+
+    def _pt(self, y):
+        # (Pᵀ y)[i] = Σ_{r>=i} H[r-i]ᵀ y[r]: correlation, by FFT
+        spec = np.einsum("frc,fr->fc", np.conj(self._pf), np.fft.rfft(y, self._nfft, axis=0))
+        return np.fft.irfft(spec, self._nfft, axis=0)[:self.samples]
+
+    def _diagonal_blocks(self):
+        return np.broadcast_to(self.markov[self.delay], (self.samples, self.channels, self.channels))
+
+
+def loop_gain_response_mimo(loops: dict, learning_gain, lead: int, step_size: float,
+                            omega: np.ndarray | None = None) -> dict:
+    """``σ_max(I + e^{jωhL} P(e^{jωh}) Λ)`` on a grid up to Nyquist: the long-trial bound.
+
+    Returns
+    -------
+    dict
+        As :func:`loop_gain_response` (``magnitude`` is the largest singular value).
+    """
+    omega = _omega_grid(step_size) if omega is None else np.asarray(omega, dtype=float)
+    p = ct.frequency_response(loops["learning"], omega, squeeze=False).complex   # (p, m, F)
+    p = np.moveaxis(p, -1, 0)
+    lam = np.asarray(learning_gain, dtype=float)
+    g = np.eye(p.shape[1])[None] + np.exp(1j * omega * step_size * lead)[:, None, None] * p * lam
+    mag = np.linalg.svd(g, compute_uv=False)[:, 0]
+    i = int(np.argmax(mag))
+    return {"omega": omega, "frequency_hz": omega / (2 * math.pi), "magnitude": mag,
+            "bound": float(mag[i]), "peak_frequency_hz": float(omega[i] / (2 * math.pi))}
+
+
+def coupled_learning(scenario: Scenario, mode: Mode, joints=COUPLED_JOINTS, trials: int = 10,
+                     at_time: float | None = None, coulomb: str = "ignore") -> dict:
+    """Check 5 for the coupled loop of ``joints`` (default θ2-θ3), time-invariant about t*.
+
+    Returns
+    -------
+    dict
+        ``joints``, ``spectral_radius``, ``lifted_norm``, ``monotonic_bound`` (``sup_ω σ_max``),
+        ``peak_frequency_hz``, ``transient_growth``, ``power_norms``, ``closed_loop_stable``,
+        ``pole_radius``, ``verdict``, ``suggestion``.
+    """
+    lin = coupled_linearization(scenario, mode, joints, at_time, coulomb)
+    loops = coupled_closed_loop(scenario, lin)
+    poles = loops["learning"].poles()
+    radius = float(np.max(np.abs(poles))) if poles.size else 0.0
+    lg = scenario.gains.learning_gain[list(joints)]
+    lifted = LiftedLearningMIMO(markov_blocks(loops["learning"], scenario.grid.samples), lg,
+                                scenario.gains.lead, loops["delay"])
+    freq = loop_gain_response_mimo(loops, lg, scenario.gains.lead, scenario.grid.step_size)
+    return _learning_entry(scenario, lifted, trials, radius, freq, joints)
+
+
+def _learning_entry(scenario, lifted, trials, radius, freq, joints, tol=1e-5, max_iter=60):
+    rho = lifted.spectral_radius()
+    norms = lifted.power_norms(max(1, int(trials)), tol, max_iter, stop_below_one=True)
+    peak = int(np.argmax(norms))
+    out = {"joints": [JOINTS[i] for i in joints], "spectral_radius": rho,
+           "lifted_norm": float(norms[0]),
+           "monotonic_bound": None if freq is None else freq["bound"],
+           "peak_frequency_hz": None if freq is None else freq["peak_frequency_hz"],
+           "transient_growth": float(max(1.0, norms[peak])),
+           "transient_peak_trial": int(peak + 1) if norms[peak] > 1.0 else 0,
+           "power_norms": [float(v) for v in norms], "trials_analyzed": int(trials),
+           "closed_loop_stable": bool(radius < 1.0), "pole_radius": radius,
+           "verdict": _verdict(rho, norms[0]) if radius < 1.0 else VERDICTS[2]}
+    out["suggestion"] = ""
+    if out["verdict"] != VERDICTS[0]:
+        if radius >= 1.0:
+            out["suggestion"] = "the feedback loop is unstable without learning: raise k1 or a"
+        elif lifted.lead < lifted.delay:
+            out["suggestion"] = f"set controller.lead = {lifted.delay}"
+        elif freq is not None and freq["bound"] >= 1.0:
+            out["suggestion"] = "lower beta on these joints or a Q-filter on the update"
+    return out
+
+
+# -- the linear time-varying lifted model along the reference ---------------------------
+def time_varying_linearization(scenario: Scenario, mode: Mode, coulomb: str = "ignore",
+                               stride: int = 1) -> dict:
+    """The plant core linearised about the reference at every ``stride``-th sample, sampled.
+
+    At the middle ``t_j + h/2`` of each sample (of every ``stride``-th; held in between) the
+    plant core is linearised about ``X_d, Ẋ_d`` with the inverse-dynamics torque
+    (:func:`plant_jacobian`; the real plane of the scenario, ``K_s`` of ``mode``, at its nominal
+    height ``X_s``) and discretised exactly with the torque held over the sample
+    (ZOH, ``expm`` of the augmented matrix).
+
+    Returns
+    -------
+    dict
+        ``Ad`` (N, 6, 6), ``Bd`` (N, 6, 3) of ``[δq, δq̇][j+1] = Ad_j [δq, δq̇][j] + Bd_j δτ_j``,
+        ``force`` (N, 6) ``∂F/∂[δq, δq̇]`` at ``t_j``, ``stride``.
+    """
+    if isinstance(stride, bool) or not isinstance(stride, (int, np.integer)) or stride < 1:
+        from lic_controller.parameters import ParameterError
+        raise ParameterError("stride", stride, "an integer >= 1 (samples)")
+    h, n = scenario.grid.step_size, scenario.grid.samples
+    robot = _analysis_robot(scenario, coulomb)
+    base = scenario.environment
+    env = EnvironmentParameters(mode.stiffness, base.contact_height,
+                                base.contact_damping if mode.stiffness else 0.0)
+    points = np.arange(0, n, stride)
+    xd, vd, ad = scenario.trajectory.sample((points + 0.5) * h)
+    xs, vs, _ = scenario.trajectory.sample(points * h)
+    aug = np.zeros((points.size, 9, 9))
+    aug[:, :3, 3:6] = np.eye(3)
+    force = np.zeros((points.size, 6))
+    for k in range(points.size):
+        jac = plant_jacobian(robot, env, xd[k], vd[k], ad[k])
+        aug[k, 3:6, :6] = jac["state"]
+        aug[k, 3:6, 6:] = jac["input"]
+        if mode.stiffness:       # the force the controller measures at the sample instant t_j
+            z, zd = float(xs[k, 0]), float(vs[k, 0])
+            force[k, 0] = (contact_force(env, z + 1e-7, zd) - contact_force(env, z - 1e-7, zd)) / 2e-7
+            force[k, 3] = (contact_force(env, z, zd + 1e-6) - contact_force(env, z, zd - 1e-6)) / 2e-6
+    disc = _batched_expm(aug * h)
+    rep = np.minimum(np.arange(n) // stride, points.size - 1)
+    return {"Ad": disc[rep, :6, :6], "Bd": disc[rep, :6, 6:], "force": force[rep],
+            "stride": int(stride)}
+
+
+def _batched_expm(mats: np.ndarray) -> np.ndarray:
+    """``exp`` of a stack of small matrices, shape (K, n, n): scaling and squaring with an
+    order-14 Taylor polynomial (``||M / 2^s||_1 <= 0.5``: truncation below 1e-16), vectorised
+    over the stack (scipy's ``expm`` costs ~1 ms per 9x9 call here)."""
+    norm = float(np.max(np.abs(mats).sum(axis=1))) if mats.size else 0.0
+    squarings = max(0, int(math.ceil(math.log2(norm / 0.5)))) if norm > 0.5 else 0
+    scaled = mats / (2.0 ** squarings)
+    eye = np.broadcast_to(np.eye(mats.shape[-1]), mats.shape)
+    out = eye.copy()
+    term = eye.copy()
+    for k in range(1, 15):
+        term = term @ scaled / k
+        out = out + term
+    for _ in range(squarings):
+        out = out @ out
+    return out
+
+
+class TimeVaryingLearning(_LiftedMap):
+    """The lifted learning map of the linear time-varying loop along the reference.
+
+    State ``x = [δq, δq̇, y]`` (plus the held torque under the Jacobi master), per sample
+    ``x[j+1] = A_j x[j] + B_j m[j]``, ``z[j] = C x[j]`` with the diagonal law (13) and
+    compensator (16) closed around the sampled plant of :func:`time_varying_linearization`.
+    ``P`` is applied by running that recursion (and its adjoint backwards): O(N) per product.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    lin : dict
+        From :func:`time_varying_linearization`.
+    """
+
+    def __init__(self, scenario: Scenario, lin: dict):
+        g = scenario.gains
+        h = scenario.grid.step_size
+        self.samples, self.channels = scenario.grid.samples, 3
+        jacobi = scenario.master == "jacobi"
+        self._setup(g.learning_gain, g.lead, 2 if jacobi else 1)
+        lp, lv, lr = compensator_gains(scenario.target, g)
+        phi, gamma = compensator_discretization(g.alpha, h)
+        nx = 12 if jacobi else 9
+        c = np.zeros((3, nx))
+        c[:, :3], c[:, 3:6], c[:, 6:9] = -np.diag(g.a), -np.eye(3), np.eye(3)
+        ad, bd, fs = lin["Ad"], lin["Bd"], lin["force"]
+        n = self.samples
+        a = np.zeros((n, nx, nx))
+        comp_in = np.zeros((n, 3, 6))
+        comp_in[:, :, :3] = -np.diag(lp)
+        comp_in[:, :, 3:] = -np.diag(lv)
+        comp_in[:, 0, :] += lr[0] * fs                 # the measured force enters joint 1's y
+        a[:, 6:9, :6] = gamma[None, :, None] * comp_in
+        a[:, 6:9, 6:9] = np.diag(phi)
+        b = np.zeros((n, nx, 3))
+        k1c = g.k1[:, None] * c                        # T = k1 z + m
+        if jacobi:                                     # the plant holds T_{j-1}
+            a[:, :6, :6] = ad
+            a[:, :6, 9:] = bd
+            a[:, 9:, :] = k1c
+            b[:, 9:, :] = np.eye(3)
+        else:
+            a[:, :6, :6] = ad
+            a[:, :6, :] += bd @ k1c
+            b[:, :6, :] = bd
+        self.A, self.B, self.C = a, b, c
+        self._at = np.ascontiguousarray(np.swapaxes(a, 1, 2))
+
+    def _p(self, u):
+        bu = np.einsum("jik,jk->ji", self.B, u)
+        a = self.A
+        x = np.zeros(a.shape[1])
+        xs = np.empty((self.samples, a.shape[1]))
+        for j in range(self.samples):
+            xs[j] = x
+            x = a[j] @ x + bu[j]
+        return xs @ self.C.T
+
+    def _pt(self, y):
+        cy = y @ self.C                                # (N, nx): Cᵀ y[j]
+        at = self._at
+        mu = np.zeros(at.shape[1])
+        out = np.zeros((self.samples, self.channels))
+        for s in range(self.samples - 1, 0, -1):
+            mu = cy[s] + at[s] @ mu                    # μ_s = Cᵀ y_s + A_sᵀ μ_{s+1}
+            out[s - 1] = self.B[s - 1].T @ mu          # (Pᵀ y)_{s-1} = B_{s-1}ᵀ μ_s
+        return out
+
+    def _diagonal_blocks(self):
+        # ∂z[r]/∂m[r - d] = C A_{r-1} ... A_{r-d+1} B_{r-d}
+        d = self.delay
+        n = self.samples
+        blocks = np.zeros((n, self.channels, self.channels))
+        prod = self.B[:n - d]
+        for s in range(1, d):
+            prod = self.A[s:n - d + s] @ prod
+        blocks[d:] = self.C[None] @ prod
+        return blocks
+
+    def restricted(self, joints):
+        """The map on ``joints`` only (others' ``z`` and ``m`` held at 0)."""
+        return _Restricted(self, tuple(joints))
+
+
+class _Restricted(_LiftedMap):
+    def __init__(self, parent: _LiftedMap, joints):
+        self.parent, self.joints = parent, list(joints)
+        self.samples, self.channels = parent.samples, len(self.joints)
+        self._setup(parent.gain[self.joints], parent.lead, parent.delay)
+
+    def _embed(self, u):
+        full = np.zeros((u.shape[0], self.parent.channels))
+        full[:, self.joints] = u
+        return full
+
+    def _p(self, u):
+        return self.parent._p(self._embed(u))[:, self.joints]
+
+    def _pt(self, y):
+        return self.parent._pt(self._embed(y))[:, self.joints]
+
+    def _diagonal_blocks(self):
+        return self.parent._diagonal_blocks()[:, self.joints][:, :, self.joints]
+
+
+def time_varying_model(scenario: Scenario, mode: Mode, coulomb: str = "ignore",
+                       stride: int = 1) -> TimeVaryingLearning:
+    """:class:`TimeVaryingLearning` of ``scenario`` in ``mode`` (see :func:`time_varying_linearization`)."""
+    return TimeVaryingLearning(scenario, time_varying_linearization(scenario, mode, coulomb, stride))
+
+
+def time_varying_learning(scenario: Scenario, mode: Mode, trials: int = 10,
+                          coulomb: str = "ignore", stride: int = 1, model=None) -> dict:
+    """Check 5 on the time-varying lifted model, per independent joint group (:data:`GROUPS`).
+
+    ``ρ(G)`` exactly (block-diagonal), ``||G^k||`` by power iteration (tolerance 1e-4);
+    ``monotonic_bound`` and ``peak_frequency_hz`` are None (no frequency response of a
+    time-varying map).
+
+    Returns
+    -------
+    dict
+        group name -> entry (as :func:`coupled_learning`).
+    """
+    model = model or time_varying_model(scenario, mode, coulomb, stride)
+    out = {}
+    for name, joints in GROUPS.items():
+        sub = model.restricted(joints)
+        entry = _learning_entry(scenario, sub, trials, 0.0, None, joints, tol=1e-4, max_iter=40)
+        del entry["closed_loop_stable"], entry["pole_radius"]
+        entry["stride"] = int(stride)
+        out[name] = entry
+    return out
 
 
 # --------------------------------------------------------------------------------------
@@ -836,7 +1354,7 @@ def analyze_joint(scenario: Scenario, joint: int, mode: Mode, trials: int = 10,
 
 def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
             coulomb: str = "ignore", bounds: dict | None = None,
-            with_response: bool = False) -> dict:
+            with_response: bool = False, time_varying: bool = False, stride: int = 1) -> dict:
     """All checks for every joint and mode of ``scenario``.
 
     Parameters
@@ -854,13 +1372,19 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
         Bounds for (23) (any of :data:`BOUND_NAMES`); missing ones are estimated.
     with_response : bool
         Keep the loop-gain frequency responses (for :func:`plot_loop_gain`).
+    time_varying : bool
+        Also the lifted model linearised along the reference (:func:`time_varying_learning`;
+        seconds per mode for the paper's 3600 samples).
+    stride : int
+        With ``time_varying``: linearise every ``stride``-th sample (>= 1).
 
     Returns
     -------
     dict
         A JSON-ready document (unless ``with_response``): ``scenario``, ``settings``,
-        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), and
-        ``sufficient_condition`` -> joint -> mode.
+        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), ``coupled`` -> mode
+        -> the θ2-θ3 loop (:func:`coupled_learning`), ``time_varying`` -> mode -> group ->
+        entry (only with ``time_varying``), and ``sufficient_condition`` -> joint -> mode.
     """
     modes = analysis_modes(scenario, stiffnesses)
     joints: dict = {name: {} for name in JOINTS}
@@ -878,13 +1402,28 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
             entry["mode"] = mode.name
             joints[name][mode.name] = entry
             suff[name][mode.name] = sufficient_condition(scenario, j, mode, use)
-    return {"scenario": scenario.name,
+    coupled: dict = {}
+    for mode in modes:   # the plane acts on z only: the θ2-θ3 loop repeats unless it changes
+        lin = coupled_linearization(scenario, mode, COUPLED_JOINTS, at_time, coulomb)
+        key = ("coupled", np.round(np.concatenate([lin["A"].ravel(), lin["B"].ravel()]), 12).tobytes())
+        if key not in cache:
+            cache[key] = coupled_learning(scenario, mode, COUPLED_JOINTS, trials, at_time, coulomb)
+        coupled[mode.name] = dict(cache[key])
+    report_tv = None
+    if time_varying:
+        report_tv = {m.name: time_varying_learning(scenario, m, trials, coulomb, stride)
+                     for m in modes}
+    out = {"scenario": scenario.name,
             "settings": {"step_size": scenario.grid.step_size, "samples": scenario.grid.samples,
                          "lead": scenario.gains.lead, "master": scenario.master,
                          "trials_analyzed": int(trials), "coulomb_friction": coulomb,
                          "linearized_at_s": linearization_time(scenario, at_time),
-                         "modes": {m.name: m.stiffness for m in modes}},
-            "joints": joints, "sufficient_condition": suff}
+                         "modes": {m.name: m.stiffness for m in modes},
+                         "time_varying": bool(time_varying), "stride": int(stride)},
+           "joints": joints, "coupled": coupled, "sufficient_condition": suff}
+    if report_tv is not None:
+        out["time_varying"] = report_tv
+    return out
 
 
 def _complex_list(values) -> list:
@@ -900,28 +1439,49 @@ def strip_responses(report: dict) -> dict:
 
 
 def format_table(report: dict) -> str:
-    """The compact human table: one row per joint and mode."""
-    head = (f"{'joint':<7} {'mode':<15} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
+    """The compact human table: one row per joint and mode, then the coupled θ2-θ3 loop
+    (time-invariant, MIMO) and, if computed, the time-varying model (mode ``… LTV``)."""
+    w = 13
+    head = (f"{'joint':<{w}} {'mode':<19} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
             f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")
     rows = [head, "-" * len(head)]
+
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
     for joint, modes in report["joints"].items():
         for mode, e in modes.items():
             pm = e["feedback"]["phase_margin_deg"]
             sc = report["sufficient_condition"][joint][mode]
             growth = e["transient_growth"]
             rows.append(
-                f"{joint:<7} {mode:<15} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
-                f"{'-' if pm is None else format(pm, '.0f'):>6} "
+                f"{joint:<{w}} {mode:<19} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
+                f"{num(pm, '.0f'):>6} "
                 f"{e['target_impedance']['damping_ratio']:>6.2f} {e['spectral_radius']:>8.5f} "
                 f"{e['lifted_norm']:>7.4f} {e['monotonic_bound']:>7.4f} "
                 f"{e['peak_frequency_hz']:>8.3g} {growth:>10.3g} "
                 f"{'yes' if sc['satisfied'] else 'no':<12} {e['verdict']}")
             if e.get("suggestion"):
-                rows.append(f"{'':<24}-> {e['suggestion']}")
+                rows.append(f"{'':<{w + 20}}-> {e['suggestion']}")
+    coupled = [("theta2+theta3", mode, e, e["closed_loop_stable"])
+               for mode, e in report.get("coupled", {}).items()]
+    varying = [(group, f"{mode} LTV", e, None)
+               for mode, groups in report.get("time_varying", {}).items()
+               for group, e in groups.items()]
+    for group, mode, e, stable in coupled + varying:
+        rows.append(
+            f"{group:<{w}} {mode:<19} {'-' if stable is None else ('ok' if stable else 'NO'):<3} "
+            f"{'-':>6} {'-':>6} {e['spectral_radius']:>8.5f} {e['lifted_norm']:>7.4f} "
+            f"{num(e['monotonic_bound'], '.4f'):>7} {num(e['peak_frequency_hz'], '.3g'):>8} "
+            f"{e['transient_growth']:>10.3g} {'-':<12} {e['verdict']}")
+        if e.get("suggestion"):
+            rows.append(f"{'':<{w + 20}}-> {e['suggestion']}")
     s = report["settings"]
     rows.append(f"h = {s['step_size']:.6g} s, N = {s['samples']}, lead = {s['lead']}, "
                 f"master = {s['master']}, K = {s['trials_analyzed']} trials, Coulomb friction "
-                f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s")
+                f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s"
+                + (f"; LTV: along the reference, every {s['stride']} sample(s)"
+                   if s.get("time_varying") else ""))
     return "\n".join(rows)
 
 

@@ -31,6 +31,12 @@ def register(subparsers) -> None:
     p.add_argument("--bound", metavar="NAME=VALUE", action="append", default=[],
                    help=f"a bound of the theorem (23), one of {', '.join(BOUND_NAMES)}; "
                         "missing ones are estimated from the plant")
+    p.add_argument("--time-varying", action="store_true",
+                   help="also the lifted model linearised along the reference at every sample "
+                        "(coupled joints, Coulomb slope and contact as they change; seconds "
+                        "per mode for 3600 samples)")
+    p.add_argument("--stride", metavar="S", type=int, default=1,
+                   help="with --time-varying: linearise every S-th sample (default 1)")
     p.add_argument("--plot", metavar="FILE",
                    help="write |1 + βk1 e^{jωhL} P| per joint against frequency to FILE")
     p.set_defaults(func=run)
@@ -52,10 +58,13 @@ def _bounds(items) -> dict:
 def run(args: argparse.Namespace) -> int:
     if args.trials < 1:
         raise ParameterError("--trials", args.trials, "an integer >= 1")
+    if args.stride < 1:
+        raise ParameterError("--stride", args.stride, "an integer >= 1 (samples)")
     scenario = load_scenario(args.config)
     report = analyze(scenario, stiffnesses=args.stiffness, trials=args.trials,
                      at_time=args.at_time, coulomb=args.coulomb, bounds=_bounds(args.bound),
-                     with_response=bool(args.plot))
+                     with_response=bool(args.plot), time_varying=args.time_varying,
+                     stride=args.stride)
     if args.plot:
         plot_loop_gain(report, args.plot)
     report = strip_responses(report)
