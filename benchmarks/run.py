@@ -429,30 +429,35 @@ def table(results: dict, markdown: bool = False) -> str:
     tr = results.get("trials", {})
     n = results.get("samples", 3600)
 
-    def ok(value, goal):
-        return "ok" if value <= goal else "MISSED"
+    def ok(value, goal, cpu=None):
+        if value <= goal:
+            return "ok"
+        if cpu is not None and cpu <= goal:
+            return "MISSED (wall); ok in process time"
+        return "MISSED"
 
     if "fmu" in tr:
         v = tr["fmu"]["median_s"]
         rows.append((f"1  FMU trial, fmpy master ({n} steps)", f"{_fmt(v)} s ({_fmt(tr['fmu']['cpu_median_s'])})", f"<= {GOALS['fmu_trial_s']} s",
-                     ok(v, GOALS["fmu_trial_s"])))
+                     ok(v, GOALS["fmu_trial_s"], tr["fmu"].get("cpu_median_s"))))
     if "in-process" in tr:
         rows.append((f"2  in-process trial, same cores", f"{_fmt(tr['in-process']['median_s'])} s ({_fmt(tr['in-process']['cpu_median_s'])})", "", ""))
     if "ratio_fmu_over_in_process" in tr:
         v = tr["ratio_fmu_over_in_process"]
         rows.append(("   ratio (1)/(2)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_in_process_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_in_process']}",
-                     ok(v, GOALS["ratio_fmu_over_in_process"])))
+                     ok(v, GOALS["ratio_fmu_over_in_process"], tr.get("ratio_fmu_over_in_process_cpu"))))
     if "ecospy" in tr:
         rows.append((f"3  ecospy trial, same FMUs", f"{_fmt(tr['ecospy']['median_s'])} s ({_fmt(tr['ecospy']['cpu_median_s'])})", "", ""))
     if "ratio_fmu_over_ecospy" in tr:
         v = tr["ratio_fmu_over_ecospy"]
         rows.append(("   ratio (1)/(3)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_ecospy_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_ecospy']}",
-                     ok(v, GOALS["ratio_fmu_over_ecospy"])))
+                     ok(v, GOALS["ratio_fmu_over_ecospy"], tr.get("ratio_fmu_over_ecospy_cpu"))))
     run = results.get("lic_run")
     if run:
         v, m = run["wall_median_s"], run["peak_mb_max"]
         rows.append((f"4  lic run, {run['trials']} trials", f"{_fmt(v, 2)} s ({_fmt(run['cpu_median_s'], 2)})",
-                     f"< {GOALS['lic_run_30_wall_s']} s", ok(v, GOALS["lic_run_30_wall_s"])))
+                     f"< {GOALS['lic_run_30_wall_s']} s",
+                     ok(v, GOALS["lic_run_30_wall_s"], run.get("cpu_median_s"))))
         rows.append(("   lic run, peak memory (max RSS)", f"{m:.0f} MB", f"< {GOALS['lic_run_30_peak_mb']:.0f} MB",
                      ok(m, GOALS["lic_run_30_peak_mb"])))
     prof = results.get("profile")
@@ -475,6 +480,10 @@ def table(results: dict, markdown: bool = False) -> str:
                            ("bare_fmi_calls_s", "FMI calls at the bare pythonfmu cost (7 per step)"),
                            ("adapters_and_master_s", "rest: adapters' Python + master loop")):
             rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
+    load = results.get("load_average")
+    if load:
+        rows.append(("machine load average (1 min) before / after", f"{load[0]:.1f} / {load[1]:.1f}",
+                     f"{results.get('machine', {}).get('cpus', '?')} cores", ""))
     if markdown:
         lines = ["| " + " | ".join(c.strip() for c in r) + " |" for r in rows]
         lines.insert(1, "|---|---|---|---|")
@@ -511,6 +520,7 @@ def main(argv=None) -> int:
                            "cpus": os.cpu_count()},
                "git": _git_commit(), "reps": args.reps, "samples": scenario.grid.samples,
                "goals": GOALS}
+    load_before = os.getloadavg()[0]
     if which & {1, 2, 3}:
         results["trials"] = bench_trials(scenario, paths, args.reps, which)
     if 4 in which:
@@ -520,6 +530,7 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory(prefix="lic-bench-bare-") as tmp:
             results["bare_call"] = bench_bare_call(args.reps, Path(tmp))
         results["split"] = bench_split(scenario, paths, args.reps, results["bare_call"])
+    results["load_average"] = [load_before, os.getloadavg()[0]]
     print(table(results, args.markdown))
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")
