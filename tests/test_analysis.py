@@ -244,6 +244,12 @@ def test_compensator_impedance_map_and_target_impedance(default_report):
         assert comp["sampled_core_min_real_part"] < 0.0          # sampled: not positive real
         # whole feedback from ė: positive real iff C_m α >= K_m + K_s (false for (32), (35))
         assert not comp["feedback_positive_real"]
+        # python-control's LMI test (cvxopt) agrees, and gives the index α of 1/(s+α)
+        lmi = comp["lmi"]
+        assert lmi["available"] and lmi["core_passive"]
+        assert lmi["core_output_feedback_index"] == pytest.approx(s.gains.alpha[j], rel=1e-6)
+        assert lmi["core_input_feedforward_index"] == pytest.approx(0.0, abs=1e-6)
+        assert not lmi["sampled_core_passive"] and not lmi["feedback_passive"]
         imap = e["impedance_error_map"]
         assert imap["stable"] and imap["strictly_proper"]
         ks = s.environment.contact_stiffness if j == 0 else 0.0

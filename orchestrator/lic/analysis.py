@@ -278,8 +278,8 @@ def _omega_grid(step_size: float | None, points: int = 2000, low: float = 1e-3,
 def compensator_passivity(scenario: Scenario, joint: int, mode: Mode) -> dict:
     """Check 1: is the compensator (16) (strictly) passive, by the positive-real condition?
 
-    Two maps are checked on a frequency grid (python-control's LMI test needs cvxopt, which
-    the project does not install):
+    Two maps are checked on a frequency grid, and (with cvxopt) by python-control's LMI test
+    ``ispassive`` with the passivity indices (``lmi``, see :func:`_lmi_passivity`):
 
     * the core of (16), ``y/u = 1/(s+α)`` with ``u = L_p e + L_v ė + L_r F`` -- the system the
       paper calls strictly passive. ``Re H(jω) = α |H(jω)|²``: output strictly passive with
@@ -295,7 +295,8 @@ def compensator_passivity(scenario: Scenario, joint: int, mode: Mode) -> dict:
     dict
         ``core_strictly_passive`` (bool), ``core_passivity_index`` (α [1/s]),
         ``core_min_real_part``, ``sampled_core_min_real_part``, ``feedback_positive_real``,
-        ``feedback_min_real_part`` [N s/m or N m s/rad] and the frequency where it occurs [Hz].
+        ``feedback_min_real_part`` [N s/m or N m s/rad] and the frequency where it occurs [Hz],
+        ``lmi`` (python-control's ``ispassive``, output-feedback and input-feedforward indices).
     """
     comp = compensator_system(scenario, joint, discrete=False)
     lp, lv, lr = (g[joint] for g in compensator_gains(scenario.target, scenario.gains))
@@ -319,7 +320,9 @@ def compensator_passivity(scenario: Scenario, joint: int, mode: Mode) -> dict:
                          inputs=["edot"], outputs=["Tfb"], check_unused=False)
     fb_fr = ct.frequency_response(fb, w).complex.ravel()
     i = int(np.argmin(fb_fr.real))
-    return {"core_strictly_passive": bool(index > 0.0 and np.all(core_fr.real > 0.0)),
+    lmi = _lmi_passivity(core, sampled, fb)
+    return {"lmi": lmi,
+            "core_strictly_passive": bool(index > 0.0 and np.all(core_fr.real > 0.0)),
             "core_passivity_index": index,
             "core_min_real_part": float(core_fr.real.min()),
             "sampled_core_min_real_part": sampled_min,
@@ -327,6 +330,29 @@ def compensator_passivity(scenario: Scenario, joint: int, mode: Mode) -> dict:
             "feedback_min_real_part": float(fb_fr.real[i]),
             "feedback_min_real_part_frequency_hz": float(w[i] / (2 * math.pi)),
             "L_p": float(lp), "L_v": float(lv), "L_r": float(lr)}
+
+
+def _lmi_passivity(core: ct.StateSpace, sampled: ct.StateSpace, feedback: ct.StateSpace) -> dict:
+    """python-control's LMI passivity test (KYP lemma, solved by cvxopt) of the three maps.
+
+    Returns
+    -------
+    dict
+        ``core_passive``, ``core_output_feedback_index`` (``ρ`` of ``∫ u y >= ρ ∫ y²``, [1/s]:
+        α for ``1/(s+α)``), ``core_input_feedforward_index`` (``ν`` of ``∫ u y >= ν ∫ u²``),
+        ``sampled_core_passive``, ``feedback_passive``; or ``{"available": False, "reason"}``
+        when cvxopt is missing.
+    """
+    try:
+        import cvxopt  # noqa: F401  (python-control's LMI solver)
+    except ImportError as exc:
+        return {"available": False, "reason": f"cvxopt is not installed ({exc})"}
+    return {"available": True,
+            "core_passive": bool(ct.ispassive(core)),
+            "core_output_feedback_index": float(ct.get_output_fb_index(core)),
+            "core_input_feedforward_index": float(ct.get_input_ff_index(core)),
+            "sampled_core_passive": bool(ct.ispassive(sampled)),
+            "feedback_passive": bool(ct.ispassive(feedback))}
 
 
 def impedance_error_map(scenario: Scenario, joint: int) -> dict:
