@@ -134,25 +134,14 @@ _RK4_RESULT = ("z + d6 * (zd + 2.0 * v2z + 2.0 * v3z + v4z)",
 
 _FACTORY = """\
 def make(mz, mzg, m3a3, m3a2a3, m22_0, b1, b2, b3, c1, c2, c3, vc, ks, xs, ds):
-    def acc(z, zd, t3, t2d, t3d, u1, u2, u3):
+    # the constants are bound as keyword-only defaults: local variables, the fastest lookup
+    def acc(z, zd, t3, t2d, t3d, u1, u2, u3, *, {constants}):
 {acc}        return az, a2, a3, fz
 
-    def rk4(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
+    def rk4(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt, *, {constants}):
 {stages}        return ({result})
 
-    def integrate(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt, n):
-        for i in range(n):
-            if i:
-{acc1}{stages_loop}            z1 = {r0}
-            if {crossing}:
-                z1, t2, t3, zd, t2d, t3d = split(z, t2, t3, zd, t2d, t3d, u1, u2, u3,
-                                                 a1z, a12, a13, dt)
-                z = z1
-                continue
-            z, t2, t3, zd, t2d, t3d = (z1, {r1}, {r2}, {r3}, {r4}, {r5})
-        return z, t2, t3, zd, t2d, t3d
-
-    def split(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt):
+    def split(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt, *, xs=xs, rk4=rk4, acc=acc):
         # the sub-step crosses X_s: the crossing by bisection (40 halvings), RK4 up to it
         # with z1 = X_s there, then RK4 over the rest of the sub-step
         lo, hi = 0.0, dt
@@ -168,8 +157,25 @@ def make(mz, mzg, m3a3, m3a2a3, m22_0, b1, b2, b3, c1, c2, c3, vc, ks, xs, ds):
         b1z, b12, b13, _ = acc(xs, zdc, t3c, t2dc, t3dc, u1, u2, u3)
         return rk4(xs, t2c, t3c, zdc, t2dc, t3dc, u1, u2, u3, b1z, b12, b13, dt - hi)
 
+    def integrate(z, t2, t3, zd, t2d, t3d, u1, u2, u3, a1z, a12, a13, dt, n, *, split=split,
+                  {constants}):
+        for i in range(n):
+            if i:
+{acc1}{stages_loop}            z1 = {r0}
+            if {crossing}:
+                z1, t2, t3, zd, t2d, t3d = split(z, t2, t3, zd, t2d, t3d, u1, u2, u3,
+                                                 a1z, a12, a13, dt)
+                z = z1
+                continue
+            z, t2, t3, zd, t2d, t3d = (z1, {r1}, {r2}, {r3}, {r4}, {r5})
+        return z, t2, t3, zd, t2d, t3d
+
     return acc, rk4, integrate
 """
+
+_CONSTANTS = ", ".join(f"{name}={name}" for name in (
+    "mz", "mzg", "m3a3", "m3a2a3", "m22_0", "b1", "b2", "b3", "c1", "c2", "c3", "vc", "ks", "xs",
+    "ds", "cos", "sin", "tanh"))
 
 _COMPILED: dict = {}
 
@@ -202,7 +208,8 @@ def _factory(contact: bool, coulomb: tuple):
         acc1 = _acc_code(" " * 16, dict(z="z", zd="zd", t3="t3", t2d="t2d", t3d="t3d", az="a1z",
                                         a2="a12", a3="a13"), contact, coulomb)
         crossing = "not (z - xs) * (z1 - xs) >= 0.0" if contact else "False"
-        source = _FACTORY.format(acc=acc, stages=stages(" " * 8), result=", ".join(_RK4_RESULT),
+        source = _FACTORY.format(constants=_CONSTANTS, acc=acc, stages=stages(" " * 8),
+                                 result=", ".join(_RK4_RESULT),
                                  acc1=acc1, stages_loop=stages(" " * 12), crossing=crossing,
                                  r0=_RK4_RESULT[0], r1=_RK4_RESULT[1], r2=_RK4_RESULT[2],
                                  r3=_RK4_RESULT[3], r4=_RK4_RESULT[4], r5=_RK4_RESULT[5])
