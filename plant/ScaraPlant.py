@@ -140,7 +140,8 @@ class ScaraPlant(Fmi2Slave):
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
             self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}", Fmi2Status.error)
             return False
-        core.set_torque(tau)
+        if core.tau != tau:  # usually set already by the Xddot output (direct feedthrough)
+            core.set_torque(tau)
         core.step(step_size)
         self._publish()
         return True

@@ -308,25 +308,27 @@ class CoSimulation:
         c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
         p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
         base, stride = buf.ctypes.data, buf.strides[0]
+        at_t, at_xddot = base + _T, base + _XDDOT
         for j in range(n):
             t = j * h
-            row = base + j * stride
-            status = p_get(pc, p_out, 9, row)
+            row = j * stride
+            status = p_get(pc, p_out, 9, base + row)
             if status > 1:
                 p.fail("fmi2GetReal", status)
-            status = c_set(cc, c_in, 9, row)
+            status = c_set(cc, c_in, 9, base + row)
             if status > 1:
                 c.fail("fmi2SetReal", status)
             status = c_step(cc, t, h, 1)
             if status > 1:
                 c.fail(f"fmi2DoStep(t={t:.6g})", status)
-            status = c_get(cc, c_out, 9, row + _T)
+            torque = at_t + row
+            status = c_get(cc, c_out, 9, torque)
             if status > 1:
                 c.fail("fmi2GetReal", status)
-            status = p_set(pc, p_in, 3, row + _T)
+            status = p_set(pc, p_in, 3, torque)
             if status > 1:
                 p.fail("fmi2SetReal", status)
-            status = p_get(pc, p_acc, 3, row + _XDDOT)
+            status = p_get(pc, p_acc, 3, at_xddot + row)
             if status > 1:
                 p.fail("fmi2GetReal", status)
             status = p_step(pc, t, h, 1)
