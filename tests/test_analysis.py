@@ -93,6 +93,73 @@ def _ratios(z_pred, z_k, z_next, joint):
     return (np.linalg.norm(z_pred[1:, joint]) / norm, np.linalg.norm(z_next[1:, joint]) / norm)
 
 
+# A stiff plane the tool stays pressed on: its surface at the start height, the reference
+# 0.2 m "into" it (target force up to K_m 0.2 = 160 N), no Coulomb friction (its slope near
+# zero speed damps the contact mode), the same plane in every trial.
+STIFF_PRESSED = {"environment": {"contact_stiffness": 5e5, "contact_height": 0.0,
+                                 "contact_height_variation": 0.0},
+                 "trajectory": {"z_depth": 0.2}, "robot": {"coulomb_friction": [0, 0, 0]}}
+
+
+def test_stiff_pressed_plane_grows_in_fmu_cosim_where_and_when_the_analysis_says(fmus):
+    """K_s = 5e5 N/m: the analysis says the contact mode near 56 Hz grows (sup|g| ≈ 1.54,
+    ||G^k|| > 10 by trial 5). In the FMU co-simulation the tool never leaves the plane in the
+    pressed window (target force > 40 N) and there z grows: the band where |g| >= 1.25
+    grows in every trial, and the window's total RMS z grows within the ten trials, never
+    faster than ||G^k||."""
+    s = default_scenario().with_overrides(STIFF_PRESSED)
+    trials = 10
+    report = an.analyze(s, trials=trials, with_response=True)
+    e = report["joints"]["z1"]["contact"]
+    assert e["closed_loop_stable"] and e["verdict"] == "converges after a transient"
+    assert e["monotonic_bound"] > 1.5 and 50.0 < e["peak_frequency_hz"] < 60.0
+    norms = np.array(e["power_norms"])
+    assert norms[4] > 5.0
+    records = run_scenario(s, trials=trials, engine="fmu", build_dir=fmus["controller"].parent).records
+    xd = s.trajectory.sample(s.grid.times())[0][:, 0]
+    window = np.flatnonzero(xd < s.environment.contact_height - 0.05)     # K_m·depth > 40 N
+    for r in records:
+        assert r.F[window, 0].min() > 10.0                                 # pressed: linear contact
+    freq = np.fft.rfftfreq(window.size, s.grid.step_size)
+    g = e["_loop_gain"]
+    band = np.interp(freq, g["frequency_hz"], g["magnitude"]) >= 1.25
+    assert 50.0 < freq[band].min() < freq[band].max() < 60.0
+    taper = np.hanning(window.size)
+    content = np.array([np.linalg.norm(np.fft.rfft(r.z[window, 0] * taper)[band]) for r in records])
+    assert np.all(np.diff(content) > 0.0), content                         # grows in every trial
+    assert content[-1] > 100.0 * content[0]
+    pressed = np.array([rms(r.z[window, 0]) for r in records])
+    assert np.any(np.diff(pressed) > 0.0) and pressed[-1] > 2.0 * pressed.min(), pressed
+    z = _rms_z(records, 0)                                                 # the whole trial
+    for i in range(trials):
+        for k in range(i + 1, trials):
+            assert z[k] <= 1.1 * norms[k - i - 1] * z[i], (i, k, z)
+
+
+def test_stiff_plane_touched_at_speed_bounces_outside_the_linear_model(fmus):
+    """Why the default geometry cannot show the stiff-plane growth in its total RMS z: the
+    tool reaches X_s = -0.02 m at 1.4 cm/s with a 20 N preload; on a 5e5 N/m plane it
+    bounces (18-22 contact switches per trial against 2-4 on a 5000 N/m plane), so the trial
+    map is not the linear one. The time-varying linear model along the reference (contact switching
+    included) predicts the next trial's z to 10% on the soft 5000 N/m plane, not on the
+    stiff one. No friction, so contact is the only nonlinearity."""
+    base = default_scenario().with_overrides({
+        "environment": {"contact_height_variation": 0.0},
+        "robot": {"viscous_friction": [0, 0, 0], "coulomb_friction": [0, 0, 0]}})
+    errors = {}
+    for ks in (5000.0, 5e5):
+        s = base.with_overrides({"environment": {"contact_stiffness": ks}})
+        records = run_scenario(s, trials=3, engine="fmu", build_dir=fmus["controller"].parent).records
+        model = an.time_varying_model(s, an.Mode("contact", ks)).restricted((0,))
+        zn = records[2].z[1:, 0]
+        predicted = model.apply(records[1].z[1:, :1])[:, 0]         # trial 1 -> 2
+        switches = [int(np.sum(np.diff((r.F[:, 0] > 0.0).astype(int)) != 0)) for r in records[1:]]
+        errors[ks] = (np.linalg.norm(predicted - zn) / np.linalg.norm(zn), switches)
+    soft, stiff = errors[5000.0], errors[5e5]
+    assert soft[0] < 0.10 and max(soft[1]) <= 4, soft         # touch down, lift off: linear
+    assert stiff[0] > 0.30 and min(stiff[1]) > 10, stiff      # bouncing: not the linear map
+
+
 def test_free_motion_contraction_matches_fmu_cosim_within_10_percent(fmus):
     """Predicted ``||G z_k|| / ||z_k||`` equals the FMU co-simulation's for z1, θ2, θ3.
 
