@@ -301,7 +301,7 @@ def bench_profile(scenario, paths) -> dict:
         for fmu in (cosim.controller, cosim.plant):
             for attr, name in (("_get_real_p", "fmi2GetReal"), ("_set_real_p", "fmi2SetReal"),
                                ("_get_real", "fmi2GetReal"), ("_set_real", "fmi2SetReal"),
-                               ("_do_step", "fmi2DoStep")):
+                               ("_do_step", "fmi2DoStep"), ("_do_step_p", "fmi2DoStep")):
                 if hasattr(fmu, attr):
                     setattr(fmu, attr, _Timed.wrap(getattr(fmu, attr), name))
         profiler = cProfile.Profile()

@@ -16,7 +16,7 @@ directly with preallocated buffers, and checks every status.
 """
 from __future__ import annotations
 
-from ctypes import addressof, byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
 import time
 
 import numpy as np
@@ -92,15 +92,17 @@ class _Fmu:
         self.component = self.slave.component
         f = self.slave._functions
         self._get_real, self._set_real, self._do_step = f["fmi2GetReal"], f["fmi2SetReal"], f["fmi2DoStep"]
-        # the same two functions taking plain addresses, for the hot loop (values go straight
-        # into and out of the trial's record buffer)
-        self._get_real_p, self._set_real_p = (self._pointer_function(name)
-                                              for name in ("fmi2GetReal", "fmi2SetReal"))
+        # the same functions for the hot loop, called with ready-made ctypes arguments
+        # (pointers into the trial's record buffer): no per-call argument conversion
+        self._get_real_p, self._set_real_p, self._do_step_p = (
+            self._raw_function(name) for name in ("fmi2GetReal", "fmi2SetReal", "fmi2DoStep"))
+        self.component_p = c_void_p(self.component)
         self.fresh = True
 
-    def _pointer_function(self, name: str):
+    def _raw_function(self, name: str):
         function = self.slave.dll[name]  # a new function object: fmpy's keeps its argtypes
-        function.argtypes = [c_void_p, c_void_p, c_size_t, c_void_p]
+        # get/set: every argument is passed as a ctypes object; doStep converts its floats
+        function.argtypes = [c_void_p, c_double, c_double, c_int] if name == "fmi2DoStep" else None
         function.restype = c_int
         return function
 
@@ -111,9 +113,9 @@ class _Fmu:
         return (c_uint * n)(*vrs), (c_double * n)(), n
 
     def references(self, names):
-        """``(address, n, keep)``: the value references of these variables as a C array."""
-        vrs = (c_uint * len(names))(*_vrs(self.md, names))
-        return addressof(vrs), len(names), vrs
+        """``(vr_array, n)``: the value references of these variables as a C array and its
+        length as a ``size_t``."""
+        return (c_uint * len(names))(*_vrs(self.md, names)), c_size_t(len(names))
 
     def get(self, buf):
         vr, values, n = buf
@@ -272,14 +274,14 @@ class CoSimulation:
         p.start(plant_parameters(scenario, contact_height), grid.duration)
         rec = TrialRecord.empty(trial, n, h, contact_height)
         noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
-        buf = np.zeros((n, _WIDTH))
+        buf, rows = self._buffer(n)
         start = time.perf_counter()
         if noise.active:
-            self._loop_with_noise(n, h, noise, buf)
+            self._loop_with_noise(n, h, noise, buf, rows)
         elif self.algorithm == "jacobi":
-            self._loop_jacobi(n, h, buf)
+            self._loop_jacobi(n, h, rows)
         else:
-            self._loop_gauss_seidel(n, h, buf)
+            self._loop_gauss_seidel(n, h, rows)
         rec.wall_time_s = time.perf_counter() - start
         for name, column in _COLUMNS.items():
             getattr(rec, name)[:] = buf[:, column:column + 3]
@@ -288,10 +290,21 @@ class CoSimulation:
         return rec
 
     # -- the stepping loops ----------------------------------------------------------------
-    # Row j of ``buf`` holds sample j: X, Xdot, F (plant outputs, also the controller's
-    # inputs), T, z, m (controller outputs; T is also the plant's input) and Xddot, in the
-    # order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and write the
-    # record in place and no value passes through Python objects.
+    # Row j of the record buffer holds sample j: X, Xdot, F (plant outputs, also the
+    # controller's inputs), T, z, m (controller outputs; T is also the plant's input) and
+    # Xddot, in the order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and
+    # write the record in place and no value passes through Python objects. The buffer and
+    # the pointers to its rows are made once per trial length and reused.
+    def _buffer(self, n: int):
+        cached = getattr(self, "_buffer_cache", None)
+        if cached is None or cached[0].shape[0] != n:
+            buf = np.zeros((n, _WIDTH))
+            base, stride = buf.ctypes.data, buf.strides[0]
+            rows = tuple([c_void_p(base + j * stride + offset) for j in range(n)]
+                         for offset in (0, _T, _XDDOT))
+            cached = self._buffer_cache = (buf, rows)
+        return cached
+
     def _refs(self):
         c, p = self.controller, self.plant
         if not hasattr(self, "_ref_cache"):
@@ -301,62 +314,61 @@ class CoSimulation:
                                p.references(_vec("T")), p.references(_vec("Xddot")))
         return self._ref_cache
 
-    def _loop_gauss_seidel(self, n, h, buf):
+    def _loop_gauss_seidel(self, n, h, rows):
         c, p = self.controller, self.plant
-        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
-        cc, pc = c.component, p.component
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
-        base, stride = buf.ctypes.data, buf.strides[0]
-        at_t, at_xddot = base + _T, base + _XDDOT
+        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
+        cc, pc = c.component_p, p.component_p
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
+        at_x, at_t, at_xddot = rows
         for j in range(n):
             t = j * h
-            row = j * stride
-            status = p_get(pc, p_out, 9, base + row)
+            row = at_x[j]
+            status = p_get(pc, p_out, n9, row)
             if status > 1:
                 p.fail("fmi2GetReal", status)
-            status = c_set(cc, c_in, 9, base + row)
+            status = c_set(cc, c_in, n9, row)
             if status > 1:
                 c.fail("fmi2SetReal", status)
             status = c_step(cc, t, h, 1)
             if status > 1:
                 c.fail(f"fmi2DoStep(t={t:.6g})", status)
-            torque = at_t + row
-            status = c_get(cc, c_out, 9, torque)
+            torque = at_t[j]
+            status = c_get(cc, c_out, n9, torque)
             if status > 1:
                 c.fail("fmi2GetReal", status)
-            status = p_set(pc, p_in, 3, torque)
+            status = p_set(pc, p_in, n3, torque)
             if status > 1:
                 p.fail("fmi2SetReal", status)
-            status = p_get(pc, p_acc, 3, at_xddot + row)
+            status = p_get(pc, p_acc, n3, at_xddot[j])
             if status > 1:
                 p.fail("fmi2GetReal", status)
             status = p_step(pc, t, h, 1)
             if status > 1:
                 p.fail(f"fmi2DoStep(t={t:.6g})", status)
 
-    def _loop_jacobi(self, n, h, buf):
+    def _loop_jacobi(self, n, h, rows):
         c, p = self.controller, self.plant
-        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
-        cc, pc = c.component, p.component
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
-        base, stride = buf.ctypes.data, buf.strides[0]
+        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
+        cc, pc = c.component_p, p.component_p
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
+        at_x, at_t, at_xddot = rows
         zero = (c_double * 3)()
-        previous_torque = addressof(zero)
+        previous_torque = zero
         for j in range(n):
             t = j * h
-            row = base + j * stride
-            status = p_get(pc, p_out, 9, row)
+            row = at_x[j]
+            status = p_get(pc, p_out, n9, row)
             if status > 1:
                 p.fail("fmi2GetReal", status)
-            status = c_set(cc, c_in, 9, row)
+            status = c_set(cc, c_in, n9, row)
             if status > 1:
                 c.fail("fmi2SetReal", status)
-            status = p_set(pc, p_in, 3, previous_torque)   # T_{j-1}: exchanged at t_j
+            status = p_set(pc, p_in, n3, previous_torque)   # T_{j-1}: exchanged at t_j
             if status > 1:
                 p.fail("fmi2SetReal", status)
-            status = p_get(pc, p_acc, 3, row + _XDDOT)
+            status = p_get(pc, p_acc, n3, at_xddot[j])
             if status > 1:
                 p.fail("fmi2GetReal", status)
             status = c_step(cc, t, h, 1)
@@ -365,40 +377,39 @@ class CoSimulation:
             status = p_step(pc, t, h, 1)
             if status > 1:
                 p.fail(f"fmi2DoStep(t={t:.6g})", status)
-            status = c_get(cc, c_out, 9, row + _T)
+            previous_torque = at_t[j]
+            status = c_get(cc, c_out, n9, previous_torque)
             if status > 1:
                 c.fail("fmi2GetReal", status)
-            previous_torque = row + _T
 
-    def _loop_with_noise(self, n, h, noise, buf):
+    def _loop_with_noise(self, n, h, noise, buf, rows):
         """Either algorithm with measurement noise on the controller's inputs."""
         c, p = self.controller, self.plant
-        (p_out, _, _), (c_in, _, _), (c_out, _, _), (p_in, _, _), (p_acc, _, _) = self._refs()
-        cc, pc = c.component, p.component
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step
-        base, stride = buf.ctypes.data, buf.strides[0]
+        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
+        cc, pc = c.component_p, p.component_p
+        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
+        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
+        at_x, at_t, at_xddot = rows
         jacobi = self.algorithm == "jacobi"
         measured = (c_double * 9)()
         zero = (c_double * 3)()
-        previous_torque = addressof(zero)
+        previous_torque = zero
         for j in range(n):
             t = j * h
-            row = base + j * stride
-            status = p_get(pc, p_out, 9, row)
+            status = p_get(pc, p_out, n9, at_x[j])
             if status > 1:
                 p.fail("fmi2GetReal", status)
             y = buf[j, :9].tolist()
             mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
             measured[:] = mx + mxd + mf
-            status = c_set(cc, c_in, 9, addressof(measured))
+            status = c_set(cc, c_in, n9, measured)
             if status > 1:
                 c.fail("fmi2SetReal", status)
             if jacobi:
-                status = p_set(pc, p_in, 3, previous_torque)
+                status = p_set(pc, p_in, n3, previous_torque)
                 if status > 1:
                     p.fail("fmi2SetReal", status)
-                status = p_get(pc, p_acc, 3, row + _XDDOT)
+                status = p_get(pc, p_acc, n3, at_xddot[j])
                 if status > 1:
                     p.fail("fmi2GetReal", status)
                 status = c_step(cc, t, h, 1)
@@ -407,21 +418,21 @@ class CoSimulation:
                 status = p_step(pc, t, h, 1)
                 if status > 1:
                     p.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = c_get(cc, c_out, 9, row + _T)
+                previous_torque = at_t[j]
+                status = c_get(cc, c_out, n9, previous_torque)
                 if status > 1:
                     c.fail("fmi2GetReal", status)
-                previous_torque = row + _T
             else:
                 status = c_step(cc, t, h, 1)
                 if status > 1:
                     c.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = c_get(cc, c_out, 9, row + _T)
+                status = c_get(cc, c_out, n9, at_t[j])
                 if status > 1:
                     c.fail("fmi2GetReal", status)
-                status = p_set(pc, p_in, 3, row + _T)
+                status = p_set(pc, p_in, n3, at_t[j])
                 if status > 1:
                     p.fail("fmi2SetReal", status)
-                status = p_get(pc, p_acc, 3, row + _XDDOT)
+                status = p_get(pc, p_acc, n3, at_xddot[j])
                 if status > 1:
                     p.fail("fmi2GetReal", status)
                 status = p_step(pc, t, h, 1)
