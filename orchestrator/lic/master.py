@@ -11,8 +11,10 @@ initialises, and steps ``N`` samples of ``h``:
 * **Jacobi** (what most engines do): both FMUs step from ``t_j`` on the values exchanged at
   ``t_j``; the plant applies ``T_{j-1}``, one sample later than Gauss-Seidel.
 
-The hot loop calls fmpy's ctypes bindings of ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep``
-directly with preallocated buffers, and checks every status.
+The hot loop calls the FMUs' ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` through ctypes
+directly, with ready-made arguments: the value-reference arrays and pointers into the rows
+of one record buffer, so each value goes from one FMU to the other and into the trial's
+record without becoming a Python object; every status is checked.
 """
 from __future__ import annotations
 
@@ -255,12 +257,6 @@ class CoSimulation:
         except Exception:
             self.controller.close()
             raise
-        c, p = self.controller, self.plant
-        self._plant_out = p.buffer(_vec("X") + _vec("Xdot") + _vec("F"))
-        self._plant_acc = p.buffer(_vec("Xddot"))
-        self._plant_in = p.buffer(_vec("T"))
-        self._ctrl_in = c.buffer(_vec("X") + _vec("Xdot") + _vec("F"))
-        self._ctrl_out = c.buffer(_vec("T") + _vec("z") + _vec("m"))
 
     def run_trial(self, scenario: Scenario, trial: int, contact_height: float,
                   learning: bool | None = None, samples: int | None = None) -> TrialRecord:
