@@ -233,6 +233,14 @@ def test_time_varying_lifted_map_is_consistent():
     loop = an.coupled_closed_loop(s, an.coupled_linearization(s, an.Mode("free", 0.0)))
     coupled = an.LiftedLearningMIMO(an.markov_blocks(loop["learning"], 40),
                                     s.gains.learning_gain[1:], 1, loop["delay"])
+    u = rng.standard_normal((40, 3))                     # chunked products = the recursion
+    np.testing.assert_allclose(model._p(u), model._p_stepwise(u), rtol=1e-10, atol=1e-14)
+    np.testing.assert_allclose(model._pt(u), model._pt_stepwise(u), rtol=1e-10, atol=1e-14)
+    long = an.time_varying_model(default_scenario().with_overrides({"trial": {"samples": 300}}),
+                                 an.Mode("free", 0.0))
+    u = rng.standard_normal((300, 3))
+    np.testing.assert_allclose(long._p(u), long._p_stepwise(u), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(long._pt(u), long._pt_stepwise(u), rtol=1e-9, atol=1e-12)
     for op in (model, model.restricted((1, 2)), coupled):
         x, y = rng.standard_normal(op.shape), rng.standard_normal(op.shape)
         assert np.sum(op.apply(x) * y) == pytest.approx(np.sum(x * op.apply_transpose(y)), rel=1e-10)
