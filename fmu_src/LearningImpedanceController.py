@@ -134,6 +134,12 @@ class LearningImpedanceController(Fmi2Slave):
     get_real = hot_path.get_real
     set_real = hot_path.set_real
 
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        # the FMI logger takes the message as a printf format (pythonfmu passes it on as
+        # one, and so does fmpy's logger proxy): a '%' in it (a file name, say) would make
+        # the host read arguments that are not there (SIGSEGV). Escape it.
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def _setter(self, name):
         return lambda value: setattr(self, name, value)
 

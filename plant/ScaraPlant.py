@@ -94,6 +94,12 @@ class ScaraPlant(Fmi2Slave):
     def _xddot(self):
         return self._acceleration()
 
+    def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
+        # the FMI logger takes the message as a printf format (pythonfmu passes it on as
+        # one, and so does fmpy's logger proxy): a '%' in it (a file name, say) would make
+        # the host read arguments that are not there (SIGSEGV). Escape it.
+        super().log(str(msg).replace("%", "%%"), status, category)
+
     def to_xml(self, model_options=dict()):
         return add_unit_definitions(super().to_xml(model_options), self._variables.units)
 

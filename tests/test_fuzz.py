@@ -27,6 +27,7 @@ from lic_controller.memory import MemoryStore
 from lic_controller.parameters import (LearningGains, SafetyLimits, TargetImpedance, TrialGrid)
 
 FATAL = 4
+_LOGGERS: list = []
 _SEEN: set = set()
 positive = st.floats(min_value=0.05, max_value=500.0, allow_nan=False)
 betas = st.floats(min_value=0.01, max_value=1.99)
@@ -171,6 +172,7 @@ def fmu_slave(fmus, tmp_path_factory):
     path = str(fmus["controller"])
     md = read_model_description(path)
     logger = _Logger()
+    _LOGGERS.append(logger)        # fmpy's logger proxy must never call a freed callback
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fuzz-fmu")
     slave.instantiate(callbacks=logger.callbacks, loggingOn=True)
@@ -207,7 +209,8 @@ def test_fmu_parameters_and_inputs_never_crash_the_host(fmu_slave, data):
         else:
             params[name] = data.draw(st.sampled_from(
                 ["", str(tmp / "m.json"), str(tmp), str(tmp / "no" / "dir" / "m.json"),
-                 str(tmp / "bad.json"), "\u00e9\u4e2d.json"]))
+                 str(tmp / "bad.json"), "\u00e9\u4e2d.json", str(tmp / "%s%n%d.json")]))
+    (tmp / "%s%n%d.json").write_text("not json")
     (tmp / "bad.json").write_text('{"format": "lic-learned-profile", "version": 1, "sha256": "0"}')
     statuses = [slave._functions["fmi2Reset"](slave.component)]
     slave.setupExperiment(startTime=0.0)

@@ -42,12 +42,18 @@ LIC = [sys.executable, "-m", "lic.cli"]
 
 
 # -- helpers --------------------------------------------------------------------------------
+_LOGGERS = []
+"""Every logger made here stays alive: fmpy's logger proxy keeps the latest callback in a
+process-wide static, which must never point to a freed ctypes thunk."""
+
+
 class RawController:
     """The controller FMU through fmpy's raw calls, logging on, statuses returned (not raised)."""
 
     def __init__(self, fmu_path, name):
         self.md = read_model_description(str(fmu_path))
         self.logger = _Logger()
+        _LOGGERS.append(self.logger)
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzipped(fmu_path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)
@@ -309,6 +315,21 @@ def test_a_damaged_memory_file_is_refused_and_left_untouched(tmp_path, fmus, dam
                "--engine", "in-process", "--no-progress")
     assert proc.returncode == 2 and words in proc.stderr and "Traceback" not in proc.stderr
     assert Path(f).read_bytes() == before
+
+
+def test_a_percent_sign_in_a_logged_message_does_not_crash_the_host(fmus, tmp_path):
+    """FMI log messages are printf formats: an unescaped '%s' in a file name would crash."""
+    d = tmp_path / "odd%s%s%s%n%d"
+    d.mkdir()
+    f = d / "m.json"
+    f.write_text("garbage")
+    fmu = RawController(fmus["controller"], "percent")
+    try:
+        assert fmu.initialise(short_parameters(n=50, memory_file=str(f))) == OK
+        assert any(str(f) in m for m in fmu.logger.messages), fmu.logger.messages
+        assert fmu.step(0.0) == DISCARD
+    finally:
+        fmu.close()
 
 
 def test_fresh_start_moves_the_old_file_aside(tmp_path):
