@@ -22,6 +22,13 @@ scenario's ``K_s`` and with any further stiffness) the checks are:
    ``max_k ||G^k||`` and a verdict;
 6. the theorem's sufficient condition (23): ``l1, l2, l3`` for given or estimated bounds.
 
+Besides the diagonal SISO loops: the coupled θ2-θ3 loop (2x2, the plant core's inertia
+matrix with the diagonal controller; :func:`coupled_learning`), and on request a linear
+time-varying lifted model along the reference (:func:`time_varying_model`,
+:func:`time_varying_learning`) that keeps the change of ``M(θ3)``, of the Coulomb slope and
+of the contact along the trial; its :meth:`~TimeVaryingLearning.predict` gives the next
+trial's ``z``.
+
 All functions return data (python-control systems, arrays, dicts); :func:`analyze` assembles
 the whole report, :func:`format_table` and :func:`plot_loop_gain` present it.
 """
@@ -1590,4 +1597,8 @@ __all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_sys
            "target_impedance", "feedback_stability", "markov_parameters", "LiftedLearning",
            "loop_gain_response", "learning_convergence", "estimate_bounds",
            "sufficient_condition", "analyze_joint", "analyze", "strip_responses",
-           "format_table", "plot_loop_gain", "BOUND_NAMES", "VERDICTS"]
+           "format_table", "plot_loop_gain", "BOUND_NAMES", "VERDICTS", "COUPLED_JOINTS",
+           "GROUPS", "reference_torque", "plant_jacobian", "coupled_linearization",
+           "coupled_closed_loop", "markov_blocks", "LiftedLearningMIMO", "loop_gain_response_mimo",
+           "coupled_learning", "time_varying_linearization", "TimeVaryingLearning",
+           "time_varying_model", "time_varying_learning"]
