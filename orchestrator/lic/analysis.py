@@ -133,7 +133,8 @@ def joint_linearization(scenario: Scenario, mode: Mode, joint: int, at_time: flo
 
     Central-difference Jacobians of :func:`scara_plant.dynamics.accelerations` and
     :func:`~scara_plant.dynamics.contact_force` at ``(X_d(t*), Ẋ_d(t*))`` with the torque that
-    holds the reference (gravity compensated).
+    holds the z axis against gravity (0 on θ2, θ3; the cross-joint terms and the
+    inverse-dynamics torque are in :func:`coupled_linearization`).
 
     Parameters
     ----------
