@@ -28,7 +28,8 @@ import numpy as np
 from .law import compensator_discretization, compensator_gains
 from .learning import learning_update
 from .memory import LearnedProfile, MemoryStore, default_store, gains_record
-from .parameters import LearningGains, SafetyLimits, TargetImpedance, TrialGrid, check_configuration
+from .parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance, TrialGrid,
+                         check_configuration)
 from .reference import ReferenceTrajectory
 
 
@@ -42,6 +43,23 @@ class DivergenceError(SignalError):
 
 class TrialAborted(SignalError):
     """A step of a trial that an earlier fault stopped; start the next trial."""
+
+
+def _require_finite_gains(derived) -> None:
+    if not np.all(np.isfinite(derived)):
+        raise ParameterError("M_m, C_m, K_m, a, alpha, beta, k1", "values this far apart",
+                             "values whose compensator gains (22) L_p = K_m/M_m - a alpha, "
+                             "L_v = C_m/M_m - a - alpha, L_r = 1/M_m and learning gain "
+                             "beta k1 are finite numbers")
+
+
+def check_derived_gains(target: TargetImpedance, gains: LearningGains, grid: TrialGrid) -> None:
+    """Raise :class:`ParameterError` if valid parameters give non-finite gains of (16)/(14)."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        lp, lv, lr = compensator_gains(target, gains)
+        phi, gamma = compensator_discretization(gains.alpha, grid.step_size)
+        _require_finite_gains(np.concatenate([lp, lv, lr, phi, gamma * lp, gamma * lv, gamma * lr,
+                                              gains.learning_gain]))
 
 
 def _listed(v) -> list:
@@ -96,10 +114,14 @@ class LearningImpedanceController:
         self.memory_file = memory_file or ""
         n = target.n
         self.n = n
-        self.lp, self.lv, self.lr = compensator_gains(target, gains)
-        self.phi, self.gamma = compensator_discretization(gains.alpha, grid.step_size)
-        # gamma folded into the compensator input gains: y <- phi*y + gl_p*e + gl_v*ė + gl_r*F
-        self._glp, self._glv, self._glr = self.gamma * self.lp, self.gamma * self.lv, self.gamma * self.lr
+        with np.errstate(over="ignore", invalid="ignore"):
+            self.lp, self.lv, self.lr = compensator_gains(target, gains)
+            self.phi, self.gamma = compensator_discretization(gains.alpha, grid.step_size)
+            # gamma folded into the compensator input gains: y <- phi*y + gl_p*e + gl_v*ė + gl_r*F
+            self._glp, self._glv, self._glr = (self.gamma * self.lp, self.gamma * self.lv,
+                                               self.gamma * self.lr)
+        _require_finite_gains(np.concatenate([self.lp, self.lv, self.lr, self.phi, self._glp,
+                                              self._glv, self._glr, gains.learning_gain]))
         if reference is not None:
             xd, xd_dot, _ = reference.sample(grid.times())
             self._xd, self._xd_dot = xd, xd_dot

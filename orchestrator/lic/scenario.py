@@ -25,6 +25,7 @@ import numpy as np
 
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
                                        TrialGrid, check_configuration, require_int)
+from lic_controller.controller import check_derived_gains
 from lic_controller.reference import ReferenceTrajectory
 from scara_plant.parameters import EnvironmentParameters, ScaraParameters
 from scara_plant.parameters import ParameterError as PlantParameterError
@@ -153,6 +154,7 @@ def scenario_from_dict(data: dict) -> Scenario:
         limits = SafetyLimits(_joint_vector("controller.torque_limit", c["torque_limit"]),
                               _joint_vector("controller.divergence_bound", c["divergence_bound"]))
         check_configuration(target, gains, grid, limits, joints=3)
+        check_derived_gains(target, gains, grid)
     except ParameterError as exc:
         raise _in_section(exc, "controller", ("trial", ("step_size", "samples"))) from None
     if not isinstance(c["learning"], bool):
