@@ -209,7 +209,7 @@ def test_fmu_parameters_and_inputs_never_crash_the_host(fmu_slave, data):
         else:
             params[name] = data.draw(st.sampled_from(
                 ["", str(tmp / "m.json"), str(tmp), str(tmp / "no" / "dir" / "m.json"),
-                 str(tmp / "bad.json"), "\u00e9\u4e2d.json", str(tmp / "%s%n%d.json")]))
+                 str(tmp / "bad.json"), str(tmp / "\u00e9\u4e2d.json"), str(tmp / "%s%n%d.json")]))
     (tmp / "%s%n%d.json").write_text("not json")
     (tmp / "bad.json").write_text('{"format": "lic-learned-profile", "version": 1, "sha256": "0"}')
     statuses = [slave._functions["fmi2Reset"](slave.component)]

@@ -622,8 +622,10 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_profile(f
     cfg = tmp_path / "c.toml"
     cfg.write_text(CRASH_TOML)
     build = str(fmus["controller"].parent)
-    ref = run_scenario(load_scenario(cfg), build_dir=build, memory_file=str(tmp_path / "ref.json"),
-                       keep_records=False)
+    done = cli("run", "--config", str(cfg), "--out", str(tmp_path / "ref"), "--build-dir", build,
+               "--no-progress")
+    assert done.returncode == 0, done.stderr
+    ref_profile = read_profile_file(str(tmp_path / "ref" / "memory.json")).feedforward
     rng = random.Random(2024)
     out = tmp_path / "run"
     kills = 0
@@ -659,9 +661,9 @@ def test_sigkill_at_random_moments_then_resume_gives_the_uninterrupted_profile(f
     assert summary["status"] == "complete" and [m["trial"] for m in summary["trials"]] == list(range(8))
     final = read_profile_file(str(out / "memory.json"))
     assert final.trials == 8
-    np.testing.assert_array_equal(final.feedforward, ref.final_profile)
+    np.testing.assert_array_equal(final.feedforward, ref_profile)
     with h5py.File(out / "trials.h5", "r") as h5:
-        np.testing.assert_array_equal(h5["final_profile"][()], ref.final_profile)
+        np.testing.assert_array_equal(h5["final_profile"][()], ref_profile)
 
 
 def test_resume_replays_a_trial_whose_results_were_lost(fmus, tmp_path):
