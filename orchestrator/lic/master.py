@@ -42,11 +42,19 @@ class CoSimulationError(RuntimeError):
         super().__init__(message + detail)
 
 
-class _Logger:
-    """FMI logger callbacks that keep the messages (and forward nothing to stdout)."""
+class _LogRouter:
+    """The process's one FMI logger callback, created once and never freed.
+
+    fmpy's logger proxy formats the variadic FMI message in C and then calls the Python
+    callback it was given *last*, from a process-wide static. A callback per co-simulation
+    would therefore receive every FMU's messages, and calling one that was freed crashes
+    the host. This router is the only callback ever registered; it hands each message to
+    the list of the co-simulation that owns the instance name.
+    """
 
     def __init__(self):
-        self.messages: list[str] = []
+        self.sinks: dict[str, list] = {}
+        self.unrouted: list[str] = []
         callbacks = fmi2CallbackFunctions()
         callbacks.logger = fmi2CallbackLoggerTYPE(self._log)
         callbacks.allocateMemory = defaultCallbacks.allocateMemory
@@ -61,7 +69,34 @@ class _Logger:
     def _log(self, env, instance, status, category, message):
         text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
         name = instance.decode("utf-8", "replace") if isinstance(instance, bytes) else str(instance)
-        self.messages.append(f"[{name}] {_STATUS.get(status, status)}: {text}")
+        sink = self.sinks.get(name, self.unrouted)
+        sink.append(f"[{name}] {_STATUS.get(status, status)}: {text}")
+        if len(sink) > 1000:
+            del sink[:-500]
+
+
+_ROUTER: _LogRouter | None = None
+
+
+def _log_router() -> _LogRouter:
+    global _ROUTER
+    if _ROUTER is None:
+        _ROUTER = _LogRouter()
+    return _ROUTER
+
+
+class _Logger:
+    """The messages of one co-simulation's FMU instances (through the process's router)."""
+
+    def __init__(self, *instance_names: str):
+        self.messages: list[str] = []
+        self.callbacks = _log_router().callbacks
+        for name in instance_names:
+            self.register(name)
+
+    def register(self, instance_name: str) -> None:
+        """Route the messages of ``instance_name`` here."""
+        _log_router().sinks[instance_name] = self.messages
 
 
 def _vrs(md, names):
@@ -85,6 +120,7 @@ class _Fmu:
         self.unzipdir = extract(self.path)
         self.instance_name = instance_name
         self.logger = logger
+        logger.register(instance_name)
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=instance_name)
