@@ -171,7 +171,7 @@ def test_a_bad_sample_anywhere_leaves_the_store_untouched(data):
 def fmu_slave(fmus, tmp_path_factory):
     path = str(fmus["controller"])
     md = read_model_description(path)
-    logger = _Logger()
+    logger = _Logger("fuzz-fmu")
     _LOGGERS.append(logger)        # fmpy's logger proxy must never call a freed callback
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fuzz-fmu")

@@ -52,7 +52,7 @@ class RawController:
 
     def __init__(self, fmu_path, name):
         self.md = read_model_description(str(fmu_path))
-        self.logger = _Logger()
+        self.logger = _Logger(name)
         _LOGGERS.append(self.logger)
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzipped(fmu_path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
