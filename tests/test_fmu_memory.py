@@ -2,6 +2,8 @@
 re-instantiation, a trial cut short commits nothing, instances learn apart."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -74,3 +76,19 @@ def test_two_instances_with_different_names_learn_independently(fmus, scenario):
     np.testing.assert_array_equal(a2.m, expected_next(scenario, a1))
     np.testing.assert_array_equal(b1.m, expected_next(other, b0))
     assert b1.extra["controller_trial_index"] == 2 and a2.extra["controller_trial_index"] == 3
+
+
+def test_fmu_resources_do_not_shadow_the_hosts_packages(fmus, scenario):
+    """pythonfmu puts an FMU's resources folder first on sys.path; the master moves it last,
+    so the FMU's bundled copies (pythonfmu without binaries, the cores) never shadow the
+    installed packages for later imports or spawned worker processes."""
+    import sys
+    import sysconfig
+    site = sysconfig.get_paths()["purelib"]
+    with cosim(fmus, "path-test") as cs:
+        cs.run_trial(scenario, 0, -0.02)
+        cs.run_trial(scenario, 1, -0.02)   # reset builds the slave again
+        resources = [i for i, p in enumerate(sys.path) if p.endswith("resources")
+                     and (Path(p) / "slavemodule.txt").exists()]
+    assert resources, "the FMUs' resources folders are on sys.path"
+    assert min(resources) > sys.path.index(site)
