@@ -27,7 +27,6 @@ from lic_controller.memory import MemoryStore
 from lic_controller.parameters import (LearningGains, SafetyLimits, TargetImpedance, TrialGrid)
 
 FATAL = 4
-_LOGGERS: list = []
 _SEEN: set = set()
 positive = st.floats(min_value=0.05, max_value=500.0, allow_nan=False)
 betas = st.floats(min_value=0.01, max_value=1.99)
@@ -172,7 +171,6 @@ def fmu_slave(fmus, tmp_path_factory):
     path = str(fmus["controller"])
     md = read_model_description(path)
     logger = _Logger("fuzz-fmu")
-    _LOGGERS.append(logger)        # fmpy's logger proxy must never call a freed callback
     slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fuzz-fmu")
     slave.instantiate(callbacks=logger.callbacks, loggingOn=True)

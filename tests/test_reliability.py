@@ -42,9 +42,6 @@ LIC = [sys.executable, "-m", "lic.cli"]
 
 
 # -- helpers --------------------------------------------------------------------------------
-_LOGGERS = []
-"""Every logger made here stays alive: fmpy's logger proxy keeps the latest callback in a
-process-wide static, which must never point to a freed ctypes thunk."""
 
 
 class RawController:
@@ -53,7 +50,6 @@ class RawController:
     def __init__(self, fmu_path, name):
         self.md = read_model_description(str(fmu_path))
         self.logger = _Logger(name)
-        _LOGGERS.append(self.logger)
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=_unzipped(fmu_path),
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=name)

@@ -20,10 +20,6 @@ from .scenario import Scenario, scenario_from_dict
 
 ENGINES = ("fmu", "in-process")
 
-_LOGGERS: list = []
-"""The FMI loggers of every co-simulation run here, kept alive: fmpy's logger proxy keeps the
-latest callback in a process-wide static, so a freed one could be called later (host crash)."""
-
 
 @dataclass
 class ExperimentResult:
@@ -171,7 +167,6 @@ def run_scenario(scenario: Scenario, *, trials: int | None = None, engine: str =
             with CoSimulation(paths["controller"], paths["plant"], controller_name=name,
                               algorithm=scenario.master, memory_file=memory_file) as cosim:
                 # the controller's error messages (bad signal, divergence) reach the logger
-                _LOGGERS.append(cosim.logger)
                 cosim.controller.slave.setDebugLogging(True, [])
                 for k in range(first_trial, trials):
                     try:
