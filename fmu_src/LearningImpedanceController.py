@@ -230,6 +230,14 @@ class LearningImpedanceController(Fmi2Slave):
         return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
 
     def _set_fmu_state(self, state):
+        try:
+            self._restore_state(state)
+        except Exception as exc:  # noqa: BLE001 - an exception would crash the host (see above)
+            self.core = None
+            self.init_error = f"fmi2SetFMUstate: the state cannot be restored: {type(exc).__name__}: {exc}"
+            self.log(self.init_error, Fmi2Status.error)
+
+    def _restore_state(self, state):
         values = state["variables"]
         restore_variables(self, values)
         if state["core"] is None:
@@ -242,6 +250,8 @@ class LearningImpedanceController(Fmi2Slave):
                     self.exit_initialization_mode()
                 finally:
                     self.fresh_start = fresh
+                if self.core is None:
+                    raise ValueError(self.init_error)
             self.core.set_state(state["core"])
         self.T, self.z, self.m = (vector(values, name) for name in ("T", "z", "m"))
         self.trial = int(state["trial"])

@@ -159,6 +159,14 @@ class ScaraPlant(Fmi2Slave):
         return {"variables": variable_values(self), "core": core}
 
     def _set_fmu_state(self, state):
+        try:
+            self._restore_state(state)
+        except Exception as exc:  # noqa: BLE001 - an exception in pythonfmu crashes the host
+            self.core = None
+            self.init_error = f"fmi2SetFMUstate: the state cannot be restored: {type(exc).__name__}: {exc}"
+            self.log(self.init_error, Fmi2Status.error)
+
+    def _restore_state(self, state):
         values = state["variables"]
         restore_variables(self, values)
         if state["core"] is None:
@@ -167,5 +175,7 @@ class ScaraPlant(Fmi2Slave):
             return
         if self.core is None:  # a new instance: build the core from the restored parameters
             self.exit_initialization_mode()
+            if self.core is None:
+                raise ValueError(self.init_error)
         self.core.set_state(state["core"])
         self._publish()
