@@ -88,10 +88,15 @@ def test_fmu_resources_do_not_shadow_the_hosts_packages(fmus, scenario):
     with cosim(fmus, "path-test") as cs:
         cs.run_trial(scenario, 0, -0.02)
         cs.run_trial(scenario, 1, -0.02)   # reset builds the slave again
-        resources = [i for i, p in enumerate(sys.path) if p.endswith("resources")
-                     and (Path(p) / "slavemodule.txt").exists()]
-    assert resources, "the FMUs' resources folders are on sys.path"
+        ours = {str(Path(f.unzipdir) / "resources") for f in (cs.controller, cs.plant)}
+        resources = [i for i, p in enumerate(sys.path) if p in ours]
+    assert len(resources) == 2, "the FMUs' resources folders stay on sys.path"
     assert min(resources) > sys.path.index(site)
+
+    from lic.host_path import without_fmu_resources
+    with without_fmu_resources():   # what spawned worker processes inherit (lic.sweep)
+        assert not ours & set(sys.path)
+    assert ours <= set(sys.path)
 
 
 def test_a_state_that_cannot_be_restored_is_an_error_not_a_crash(fmus, scenario):

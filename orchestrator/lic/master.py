@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
 import os
-import sys
 import time
 
 import numpy as np
@@ -29,6 +28,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,
                        fmi2CallbackLoggerTYPE)
 
+from .host_path import demote
 from .scenario import Scenario
 from .trial import MeasurementNoise, TrialRecord
 
@@ -101,21 +101,6 @@ class _Logger:
         _log_router().sinks[instance_name] = self.messages
 
 
-def demote_from_path(folder: str) -> None:
-    """Move ``folder`` from the front of ``sys.path`` to its end.
-
-    pythonfmu's library puts the FMU's ``resources`` folder first on ``sys.path`` when it
-    instantiates, so the copies bundled in the FMU (pythonfmu without its binaries, the
-    cores) would shadow the host's installed packages for every later import, and for
-    every process spawned from this one (Dask workers). At the end the FMU's own modules
-    stay importable.
-    """
-    folder = os.path.normpath(folder)
-    kept = [p for p in sys.path if os.path.normpath(p) != folder]
-    if len(kept) != len(sys.path):
-        sys.path[:] = kept + [folder]
-
-
 def _vrs(md, names):
     by_name = {v.name: v.valueReference for v in md.modelVariables}
     missing = [n for n in names if n not in by_name]
@@ -142,7 +127,7 @@ class _Fmu:
                                modelIdentifier=self.md.coSimulation.modelIdentifier,
                                instanceName=instance_name)
         self.slave.instantiate(callbacks=logger.callbacks, loggingOn=False)
-        demote_from_path(os.path.join(self.unzipdir, "resources"))
+        demote(os.path.join(self.unzipdir, "resources"))  # see lic.host_path
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.component = self.slave.component

@@ -790,7 +790,7 @@ class SweepResult:
     Attributes
     ----------
     table : pandas.DataFrame
-        One row per planned run (see ``docs/sweep.md`` for the columns).
+        One row per planned run (the README's "Parameter sweeps" lists the columns).
     out_dir : Path
     executed : list of str
         Run ids executed by this call (the others were resumed from the table).
@@ -826,7 +826,9 @@ def local_cluster(workers: int | None = None, **kwargs):
     options = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                    dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR)
     options.update(kwargs)
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+    from .host_path import without_fmu_resources
+    # the worker processes inherit sys.path: none of an FMU's resources folders (lic.host_path)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}), without_fmu_resources():
         return LocalCluster(**options)
 
 
