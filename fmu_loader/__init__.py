@@ -11,7 +11,7 @@ unresolved, so only a Python process can load it. :func:`embed_loader` rewrites 
 - ``resources/requirements.txt`` lists the FMU's third-party Python requirements, for
   ``pythonfmu deploy`` or ``pip install -r``.
 
-Where the loader looks for Python, in order, is documented in ``docs/loader.md`` and in the
+Where the loader looks for Python, in order, is documented in the README ("Using the FMUs in non-Python tools") and in the
 C source. :func:`set_python` writes ``resources/python-library.txt`` into an FMU, the
 per-FMU way of pointing it at a virtualenv.
 """
@@ -151,7 +151,7 @@ def build_config(requires: tuple[str, ...] = ("numpy",)) -> dict:
 
 def format_config(config: dict) -> str:
     """``key=value`` lines of :func:`build_config` (lists give one line per item)."""
-    lines = ["# Python the FMU was built with; read by the FMU's loader (see docs/loader.md).",
+    lines = ["# Python the FMU was built with; read by the FMU's loader (README: Using the FMUs in non-Python tools).",
              "# To use another Python, set LIC_FMU_PYTHON_LIBRARY or add resources/python-library.txt."]
     for key, value in config.items():
         for item in (value if isinstance(value, (list, tuple)) else [value]):
@@ -306,5 +306,5 @@ def set_python(fmu: str | os.PathLike, python: str | os.PathLike | None) -> Path
                     dst.writestr(info, src.read(info.filename))
         os.replace(tmp, fmu)
         return fmu
-    _rewrite(fmu, {name: (f"# Python for this FMU's loader (see docs/loader.md)\n{python}\n").encode()})
+    _rewrite(fmu, {name: (f"# Python for this FMU's loader (README: Using the FMUs in non-Python tools)\n{python}\n").encode()})
     return fmu

@@ -757,7 +757,7 @@ static const char *FIX_HINT =
     "(requirements.txt is in the FMU's resources)\n"
     "then either set the environment variable " ENV_SETTING "=/path/to/venv (or a Python prefix, or "
     "the libpython3.X.so file itself) or write that path into resources/" USER_FILE
-    " inside the FMU. See docs/loader.md of the learning-impedance-control project.";
+    " inside the FMU. See the README of the learning-impedance-control project, \"Using the FMUs in non-Python tools\".";
 
 static void log_to_host(const fmi2CallbackFunctions *cb, fmi2String instance, fmi2Status status,
                         const char *category, const char *message)

@@ -5,7 +5,7 @@ One trial with learning off, then five with learning on: the X and T trajectorie
 within 1e-9 and so does the learned profile after the fifth learning trial. ecos resets
 between trials; libcosim cannot reset, so it re-instantiates the FMUs for every trial and the
 controller finds its profile in the memory file. Also: the .ssp loads in fmpy.ssp (schema
-validation) and the examples of docs/interop.md run as written.
+validation) and the examples of the README's "Using the controller FMU in another tool" run as written.
 """
 from __future__ import annotations
 
@@ -310,16 +310,16 @@ def test_ssp_runs_in_fmpy_ssp(ssp_file, scenario):
     default_store.forget(CONTROLLER)
 
 
-# -- the examples of docs/interop.md ------------------------------------------------------
+# -- the examples of the README ------------------------------------------------------------
 def _doc_examples():
-    text = (ROOT / "docs" / "interop.md").read_text(encoding="utf-8")
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
     return dict(re.findall(r"<!-- example: (\w+) -->\s*```python\n(.*?)```", text, re.S))
 
 
 @pytest.mark.parametrize("name", ["fmpy", "ecospy", "libcosimpy"])
 def test_doc_example_runs(name, fmus, tmp_path, monkeypatch):
     examples = _doc_examples()
-    assert name in examples, f"docs/interop.md has no example {name!r}"
+    assert name in examples, f"README.md has no example {name!r}"
     monkeypatch.chdir(tmp_path)
     (tmp_path / "LearningImpedanceController.fmu").symlink_to(fmus["controller"])
     (tmp_path / "ScaraPlant.fmu").symlink_to(fmus["plant"])
@@ -327,13 +327,13 @@ def test_doc_example_runs(name, fmus, tmp_path, monkeypatch):
     for key in ("controller", "doc-controller"):
         default_store.forget(key)
     namespace: dict = {}
-    exec(compile(examples[name], f"docs/interop.md:{name}", "exec"), namespace)
+    exec(compile(examples[name], f"README.md:{name}", "exec"), namespace)
     assert namespace["trials_learned"] == 2, "the example runs two trials on one memory"
     for key in ("controller", "doc-controller"):
         default_store.forget(key)
 
 
-if __name__ == "__main__":   # the largest differences between the engines (docs/interop.md)
+if __name__ == "__main__":   # the largest differences between the engines (README: Using the controller FMU in another tool)
     import tempfile
 
     from lic.build import build_fmus

@@ -65,7 +65,7 @@ def _embed_loader(fmu: Path) -> None:
     if fmu_loader.find_compiler() is None:
         print(f"lic build: no C compiler found: {fmu.name} keeps pythonfmu's binary and needs a "
               "Python FMI host (fmpy, ...); install gcc and rebuild for C/C++ hosts "
-              "(docs/loader.md)", file=sys.stderr)
+              "(README: Using the FMUs in non-Python tools)", file=sys.stderr)
         return
     fmu_loader.embed_loader(fmu)
 

@@ -13,7 +13,7 @@ def register(sub):
                     "and a summary plot DIR/sweep.png; re-running into the same DIR skips the "
                     "finished runs. Exit status 0 if every run is ok, 1 if any diverged or "
                     "failed, 2 for a bad spec.")
-    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec (see docs/sweep.md)")
+    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec (see the README, 'Parameter sweeps')")
     p.add_argument("--out", metavar="DIR", help="sweep folder (default: results/sweep-<name>)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: one per CPU)")
