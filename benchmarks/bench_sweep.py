@@ -84,7 +84,7 @@ def timed_sweep(client, spec, build_dir, out_root: Path, label: str) -> float:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--runs", type=int, default=8, help="runs per sweep (default 8)")
+    parser.add_argument("--runs", type=int, default=24, help="runs per sweep (default 24)")
     parser.add_argument("--trials", type=int, default=4, help="trials per run (default 4)")
     parser.add_argument("--samples", type=int, default=3600, help="samples per trial (default 3600)")
     parser.add_argument("--repeats", type=int, default=3, help="repetitions (default 3)")
