@@ -90,7 +90,10 @@ typedef struct {
 } build_config_t;
 
 static pthread_mutex_t g_lock = PTHREAD_MUTEX_INITIALIZER;
-static int g_state = 0;            /* 0: not tried, 1: ready, -1: failed             */
+static int g_state = 0;            /* 0: not tried, 1: ready, -1: failed, 2: Python ready,
+                                      pythonfmu's library unloaded (reload it)            */
+static void *g_pythonfmu = NULL;   /* pythonfmu's library, while instances exist           */
+static int g_instances = 0;        /* live instances made through this loader              */
 static char g_report[REPORT_SIZE]; /* what was tried (failure) or what is used (OK)  */
 static size_t g_report_len = 0;
 
@@ -729,6 +732,7 @@ static int load_pythonfmu(void)
         report("  pythonfmu's library %s could not be loaded: %s\n", path, dlerror());
         return -1;
     }
+    g_pythonfmu = h;
 #define LOAD(field)                                                       \
     do {                                                                  \
         *(void **)(&F.field) = dlsym(h, "fmi2" #field);                   \
@@ -791,6 +795,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         if (rc == 1) rc = load_pythonfmu() == 0 ? 1 : -1;
         g_state = rc == 1 ? 1 : -1;
         if (g_state < 0) report("%s", FIX_HINT);
+    } else if (g_state == 2) {  /* Python runs; pythonfmu was unloaded with the last instance */
+        g_state = load_pythonfmu() == 0 ? 1 : -1;
     }
     int state = g_state;
     pthread_mutex_unlock(&g_lock);
@@ -807,12 +813,32 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
         snprintf(msg, sizeof msg, "Python FMU loader: using %s", info);
         log_to_host(functions, instanceName, fmi2OK, "logAll", msg);
     }
-    return F.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation, functions, visible, loggingOn);
+    fmi2Component instance = F.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
+                                           functions, visible, loggingOn);
+    if (instance) {
+        pthread_mutex_lock(&g_lock);
+        g_instances++;
+        pthread_mutex_unlock(&g_lock);
+    }
+    return instance;
 }
 
+/* With the last instance freed, pythonfmu's library is unloaded, as a host that loaded it
+ * directly would unload it with the FMU: its static objects hold Python objects and must be
+ * destroyed while the interpreter still runs, not in the exit handlers after Python's
+ * finalization (that corrupted the heap of Python hosts at exit). */
 EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    if (c && F.FreeInstance) F.FreeInstance(c);
+    if (!c || !F.FreeInstance) return;
+    F.FreeInstance(c);
+    pthread_mutex_lock(&g_lock);
+    if (--g_instances == 0 && g_pythonfmu && g_state == 1) {
+        dlclose(g_pythonfmu);
+        g_pythonfmu = NULL;
+        memset(&F, 0, sizeof F);
+        g_state = 2;
+    }
+    pthread_mutex_unlock(&g_lock);
 }
 
 #define FORWARD(name, params, args)                     \

@@ -311,12 +311,7 @@ class CoSimulation:
         noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
         buf, rows = self._buffer(n)
         start = time.perf_counter()
-        if noise.active:
-            self._loop_with_noise(n, h, noise, buf, rows)
-        elif self.algorithm == "jacobi":
-            self._loop_jacobi(n, h, rows)
-        else:
-            self._loop_gauss_seidel(n, h, rows)
+        self._loop(n, h, rows, buf, noise)
         rec.wall_time_s = time.perf_counter() - start
         for name, column in _COLUMNS.items():
             getattr(rec, name)[:] = buf[:, column:column + 3]
@@ -349,76 +344,8 @@ class CoSimulation:
                                p.references(_vec("T")), p.references(_vec("Xddot")))
         return self._ref_cache
 
-    def _loop_gauss_seidel(self, n, h, rows):
-        c, p = self.controller, self.plant
-        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
-        cc, pc = c.component_p, p.component_p
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
-        at_x, at_t, at_xddot = rows
-        for j in range(n):
-            t = j * h
-            row = at_x[j]
-            status = p_get(pc, p_out, n9, row)
-            if status > 1:
-                p.fail("fmi2GetReal", status)
-            status = c_set(cc, c_in, n9, row)
-            if status > 1:
-                c.fail("fmi2SetReal", status)
-            status = c_step(cc, t, h, 1)
-            if status > 1:
-                c.fail(f"fmi2DoStep(t={t:.6g})", status)
-            torque = at_t[j]
-            status = c_get(cc, c_out, n9, torque)
-            if status > 1:
-                c.fail("fmi2GetReal", status)
-            status = p_set(pc, p_in, n3, torque)
-            if status > 1:
-                p.fail("fmi2SetReal", status)
-            status = p_get(pc, p_acc, n3, at_xddot[j])
-            if status > 1:
-                p.fail("fmi2GetReal", status)
-            status = p_step(pc, t, h, 1)
-            if status > 1:
-                p.fail(f"fmi2DoStep(t={t:.6g})", status)
-
-    def _loop_jacobi(self, n, h, rows):
-        c, p = self.controller, self.plant
-        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
-        cc, pc = c.component_p, p.component_p
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
-        at_x, at_t, at_xddot = rows
-        zero = (c_double * 3)()
-        previous_torque = zero
-        for j in range(n):
-            t = j * h
-            row = at_x[j]
-            status = p_get(pc, p_out, n9, row)
-            if status > 1:
-                p.fail("fmi2GetReal", status)
-            status = c_set(cc, c_in, n9, row)
-            if status > 1:
-                c.fail("fmi2SetReal", status)
-            status = p_set(pc, p_in, n3, previous_torque)   # T_{j-1}: exchanged at t_j
-            if status > 1:
-                p.fail("fmi2SetReal", status)
-            status = p_get(pc, p_acc, n3, at_xddot[j])
-            if status > 1:
-                p.fail("fmi2GetReal", status)
-            status = c_step(cc, t, h, 1)
-            if status > 1:
-                c.fail(f"fmi2DoStep(t={t:.6g})", status)
-            status = p_step(pc, t, h, 1)
-            if status > 1:
-                p.fail(f"fmi2DoStep(t={t:.6g})", status)
-            previous_torque = at_t[j]
-            status = c_get(cc, c_out, n9, previous_torque)
-            if status > 1:
-                c.fail("fmi2GetReal", status)
-
-    def _loop_with_noise(self, n, h, noise, buf, rows):
-        """Either algorithm with measurement noise on the controller's inputs."""
+    def _loop(self, n, h, rows, buf, noise):
+        """Step ``n`` samples in the master's ordering, recording into ``buf`` in place."""
         c, p = self.controller, self.plant
         (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
         cc, pc = c.component_p, p.component_p
@@ -426,21 +353,26 @@ class CoSimulation:
         p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
         at_x, at_t, at_xddot = rows
         jacobi = self.algorithm == "jacobi"
-        measured = (c_double * 9)()
-        zero = (c_double * 3)()
-        previous_torque = zero
+        noisy = noise.active
+        measured = (c_double * 9)()          # the controller's noisy inputs
+        previous_torque = (c_double * 3)()   # Jacobi: T_{j-1}, zero before the first sample
         for j in range(n):
             t = j * h
-            status = p_get(pc, p_out, n9, at_x[j])
+            row = at_x[j]
+            status = p_get(pc, p_out, n9, row)
             if status > 1:
                 p.fail("fmi2GetReal", status)
-            y = buf[j, :9].tolist()
-            mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
-            measured[:] = mx + mxd + mf
-            status = c_set(cc, c_in, n9, measured)
+            if noisy:
+                y = buf[j, :9].tolist()
+                mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
+                measured[:] = mx + mxd + mf
+                row = measured
+            status = c_set(cc, c_in, n9, row)
             if status > 1:
                 c.fail("fmi2SetReal", status)
+            torque = at_t[j]
             if jacobi:
+                # both FMUs step on the values exchanged at t_j: the plant gets T_{j-1}
                 status = p_set(pc, p_in, n3, previous_torque)
                 if status > 1:
                     p.fail("fmi2SetReal", status)
@@ -453,18 +385,19 @@ class CoSimulation:
                 status = p_step(pc, t, h, 1)
                 if status > 1:
                     p.fail(f"fmi2DoStep(t={t:.6g})", status)
-                previous_torque = at_t[j]
-                status = c_get(cc, c_out, n9, previous_torque)
+                status = c_get(cc, c_out, n9, torque)
                 if status > 1:
                     c.fail("fmi2GetReal", status)
+                previous_torque = torque
             else:
+                # Gauss-Seidel: the controller's T_j reaches the plant before it steps
                 status = c_step(cc, t, h, 1)
                 if status > 1:
                     c.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = c_get(cc, c_out, n9, at_t[j])
+                status = c_get(cc, c_out, n9, torque)
                 if status > 1:
                     c.fail("fmi2GetReal", status)
-                status = p_set(pc, p_in, n3, at_t[j])
+                status = p_set(pc, p_in, n3, torque)
                 if status > 1:
                     p.fail("fmi2SetReal", status)
                 status = p_get(pc, p_acc, n3, at_xddot[j])
