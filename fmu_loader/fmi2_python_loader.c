@@ -777,6 +777,33 @@ EXPORT const char *fmi2GetTypesPlatform(void) { return F.GetTypesPlatform ? F.Ge
 
 EXPORT const char *fmi2GetVersion(void) { return F.GetVersion ? F.GetVersion() : fmi2Version; }
 
+/* ---------------------------------------------------------------------------------- */
+/* Failed initialisations. pythonfmu 0.7 cannot return fmi2Error from
+ * fmi2ExitInitializationMode (an exception becomes fmi2Fatal and crashes the host later), so
+ * the slave validates without raising and reports a failure here, through
+ * lic_loader_initialization_failed(instance name); the forwarded
+ * fmi2ExitInitializationMode of that instance then returns fmi2Error. */
+#define MAX_NAMES 256
+static struct { fmi2Component c; char name[256]; int failed; } g_names[MAX_NAMES];
+
+static void remember_instance(fmi2Component c, const char *name)
+{
+    for (int i = 0; i < MAX_NAMES; i++) {
+        if (!g_names[i].c) {
+            g_names[i].c = c;
+            copy(g_names[i].name, sizeof g_names[i].name, name ? name : "");
+            g_names[i].failed = 0;
+            return;
+        }
+    }
+}
+
+static void forget_instance(fmi2Component c)
+{
+    for (int i = 0; i < MAX_NAMES; i++)
+        if (g_names[i].c == c) g_names[i].c = NULL;
+}
+
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
                                      fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn)
@@ -818,9 +845,34 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     if (instance) {
         pthread_mutex_lock(&g_lock);
         g_instances++;
+        remember_instance(instance, instanceName);
         pthread_mutex_unlock(&g_lock);
     }
     return instance;
+}
+
+EXPORT void lic_loader_initialization_failed(const char *instance_name)
+{
+    pthread_mutex_lock(&g_lock);
+    for (int i = 0; i < MAX_NAMES; i++)
+        if (g_names[i].c && instance_name && strcmp(g_names[i].name, instance_name) == 0)
+            g_names[i].failed = 1;
+    pthread_mutex_unlock(&g_lock);
+}
+
+EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
+{
+    if (!F.ExitInitializationMode || !c) return fmi2Error;
+    fmi2Status status = F.ExitInitializationMode(c);
+    pthread_mutex_lock(&g_lock);
+    for (int i = 0; i < MAX_NAMES; i++) {
+        if (g_names[i].c == c && g_names[i].failed) {
+            g_names[i].failed = 0;
+            if (status < fmi2Error) status = fmi2Error;
+        }
+    }
+    pthread_mutex_unlock(&g_lock);
+    return status;
 }
 
 /* With the last instance freed, pythonfmu's library is unloaded, as a host that loaded it
@@ -832,6 +884,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c)
     if (!c || !F.FreeInstance) return;
     F.FreeInstance(c);
     pthread_mutex_lock(&g_lock);
+    forget_instance(c);
     if (--g_instances == 0 && g_pythonfmu && g_state == 1) {
         dlclose(g_pythonfmu);
         g_pythonfmu = NULL;
@@ -874,7 +927,6 @@ FORWARD(SetDebugLogging, (fmi2Component c, fmi2Boolean on, size_t n, const fmi2S
 FORWARD(SetupExperiment, (fmi2Component c, fmi2Boolean tolDef, fmi2Real tol, fmi2Real start, fmi2Boolean stopDef, fmi2Real stop),
         (c, tolDef, tol, start, stopDef, stop))
 FORWARD(EnterInitializationMode, (fmi2Component c), (c))
-FORWARD(ExitInitializationMode, (fmi2Component c), (c))
 FORWARD(Terminate, (fmi2Component c), (c))
 FORWARD(Reset, (fmi2Component c), (c))
 FORWARD_GET(GetReal, fmi2Real v[], v[i] = 0.0)

@@ -17,7 +17,7 @@ from lic_controller.memory import MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
                                        TrialGrid, paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
-from fmu_common import hot_path
+from fmu_common import hot_path, loader_status
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -170,6 +170,8 @@ class LearningImpedanceController(Fmi2Slave):
             self.init_error = f"{type(exc).__name__}: {exc}" if not isinstance(
                 exc, (ParameterError, MemoryFileError)) else str(exc)
             self.log(self.init_error, Fmi2Status.error)
+            if not getattr(self, "_restoring_state", False):
+                loader_status.initialization_failed(self)  # -> fmi2Error (fmu_common.loader_status)
             return
         self.init_error = None
         if self.core.moved_memory_file:
@@ -230,12 +232,15 @@ class LearningImpedanceController(Fmi2Slave):
         return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
 
     def _set_fmu_state(self, state):
+        self._restoring_state = True
         try:
             self._restore_state(state)
         except Exception as exc:  # noqa: BLE001 - an exception would crash the host (see above)
             self.core = None
             self.init_error = f"fmi2SetFMUstate: the state cannot be restored: {type(exc).__name__}: {exc}"
             self.log(self.init_error, Fmi2Status.error)
+        finally:
+            self._restoring_state = False
 
     def _restore_state(self, state):
         values = state["variables"]

@@ -11,7 +11,7 @@ from pythonfmu.default_experiment import DefaultExperiment
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
-from fmu_common import hot_path
+from fmu_common import hot_path, loader_status
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -126,6 +126,8 @@ class ScaraPlant(Fmi2Slave):
             self.core = None
             self.init_error = str(exc)
             self.log(self.init_error, Fmi2Status.error)
+            if not getattr(self, "_restoring_state", False):
+                loader_status.initialization_failed(self)  # -> fmi2Error (fmu_common.loader_status)
             return
         self.core = PlantCore(robot, env, self.X0)
         self.core.set_torque(self.T)
@@ -159,12 +161,15 @@ class ScaraPlant(Fmi2Slave):
         return {"variables": variable_values(self), "core": core}
 
     def _set_fmu_state(self, state):
+        self._restoring_state = True
         try:
             self._restore_state(state)
         except Exception as exc:  # noqa: BLE001 - an exception in pythonfmu crashes the host
             self.core = None
             self.init_error = f"fmi2SetFMUstate: the state cannot be restored: {type(exc).__name__}: {exc}"
             self.log(self.init_error, Fmi2Status.error)
+        finally:
+            self._restoring_state = False
 
     def _restore_state(self, state):
         values = state["variables"]

@@ -175,6 +175,20 @@ def test_unknown_keys_and_wrong_shapes_are_scenario_errors(override, word):
         default_scenario().with_overrides(override)
 
 
+def test_fmu_initialises_again_after_a_refused_parameter(fmus):
+    """The fmi2Error of a bad value belongs to that initialisation only: after fmi2Reset the
+    same instance initialises with good values and steps."""
+    fmu = RawController(fmus["controller"], "bad-then-good")
+    try:
+        assert fmu.initialise(short_parameters(**{"beta[1]": 2.5})) == ERROR
+        assert fmu.reset() == OK
+        assert fmu.initialise(short_parameters()) == OK
+        fmu.set_inputs([0.0, 2.017, 1.885], [0.0] * 3, [0.0] * 3)
+        assert fmu.step(0.0) == OK
+    finally:
+        fmu.close()
+
+
 @pytest.mark.parametrize("variable, value, allowed", [
     ("beta[1]", 2.5, "(0, 2)"),
     ("beta[3]", 0.0, "(0, 2)"),
@@ -190,13 +204,14 @@ def test_unknown_keys_and_wrong_shapes_are_scenario_errors(override, word):
 ])
 def test_fmu_refuses_a_bad_parameter_at_initialisation_with_a_message(fmus, variable, value, allowed):
     """pythonfmu 0.7 can return no fmi2Error from exitInitializationMode: an exception there
-    becomes fmi2Fatal and corrupts the host (double Py_DECREF, SIGSEGV after a few). So the FMU
-    logs the error (fmi2Error category) at initialisation and answers every doStep with
-    fmi2Discard and the same message."""
+    becomes fmi2Fatal and corrupts the host (double Py_DECREF, SIGSEGV after a few). So the
+    slave logs the error (fmi2Error category) without raising and flags it to the FMU's
+    loader, whose fmi2ExitInitializationMode returns fmi2Error; every doStep then answers
+    fmi2Discard with the same message."""
     fmu = RawController(fmus["controller"], f"bad-{variable}")
     try:
         status = fmu.initialise(short_parameters(**{variable: value}))
-        assert status != FATAL
+        assert status == ERROR
         errors = [m for m in fmu.logger.messages if "] Error: " in m]
         assert errors, fmu.logger.messages
         base = variable.split("[")[0].replace("reference.", "trajectory.")
@@ -321,7 +336,8 @@ def test_a_percent_sign_in_a_logged_message_does_not_crash_the_host(fmus, tmp_pa
     f.write_text("garbage")
     fmu = RawController(fmus["controller"], "percent")
     try:
-        assert fmu.initialise(short_parameters(n=50, memory_file=str(f))) == OK
+        # the garbage file is refused: fmi2Error, with the file's name (and its '%') logged
+        assert fmu.initialise(short_parameters(n=50, memory_file=str(f))) == ERROR
         assert any(str(f) in m for m in fmu.logger.messages), fmu.logger.messages
         assert fmu.step(0.0) == DISCARD
     finally:
