@@ -54,32 +54,27 @@ def _fsync_dir(directory: Path) -> None:
         pass
 
 
-def write_json_atomic(path: Path, document) -> None:
-    """Write JSON to ``path`` via a temporary file, fsync and rename."""
+def write_atomic(path, write, suffix: str = ".tmp") -> None:
+    """Create ``path`` by ``write(tmp)`` on a temporary name beside it, then fsync, rename
+    and fsync the folder: a reader (or a crash) sees the old file or the new one, whole.
+
+    Parameters
+    ----------
+    path : path
+        The file to create or replace.
+    write : callable
+        ``write(tmp)`` writes the whole new content to the path ``tmp`` (a str).
+    suffix : str
+        Suffix of the temporary name (some writers choose the format by it).
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o644)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(document, fh, indent=2)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)
-
-
-def _write_h5_atomic(path: Path, fill) -> None:
-    """Create the HDF5 file ``path`` by ``fill(h5)`` on a temporary name, fsync, rename."""
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".h5", dir=path.parent)
-    os.fchmod(fd, 0o644)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=suffix, dir=path.parent)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)  # as a plain open() would create it, not mkstemp's 0600
     os.close(fd)
     try:
-        with h5py.File(tmp, "w") as h5:
-            fill(h5)
+        write(tmp)
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -88,6 +83,20 @@ def _write_h5_atomic(path: Path, fill) -> None:
             os.unlink(tmp)
         raise
     _fsync_dir(path.parent)
+
+
+def write_json_atomic(path: Path, document) -> None:
+    """Write JSON to ``path`` atomically (:func:`write_atomic`)."""
+    text = json.dumps(document, indent=2)
+    write_atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), ".json")
+
+
+def _write_h5_atomic(path: Path, fill) -> None:
+    """Create the HDF5 file ``path`` by ``fill(h5)`` atomically (:func:`write_atomic`)."""
+    def write(tmp):
+        with h5py.File(tmp, "w") as h5:
+            fill(h5)
+    write_atomic(path, write, ".h5")
 
 
 def trial_name(trial: int) -> str:

@@ -61,6 +61,7 @@ import tomllib
 
 import numpy as np
 
+from .results import write_atomic
 from .scenario import DEFAULT_SCENARIO, ScenarioError, merge, scenario_from_dict
 
 JOINT_NAMES = ("z1", "theta2", "theta3")
@@ -747,27 +748,10 @@ def write_table(out_dir, rows: list, parameters=(), csv: bool = True) -> Path:
     out_dir = Path(out_dir)
     df = table_frame(rows, parameters)
     target = out_dir / TABLE_PARQUET
-    _atomic(target, lambda tmp: df.to_parquet(tmp, index=False, engine="pyarrow"))
+    write_atomic(target, lambda tmp: df.to_parquet(tmp, index=False, engine="pyarrow"), ".parquet")
     if csv:
-        _atomic(out_dir / TABLE_CSV, lambda tmp: df.to_csv(tmp, index=False))
+        write_atomic(out_dir / TABLE_CSV, lambda tmp: df.to_csv(tmp, index=False), ".csv")
     return target
-
-
-def _atomic(path: Path, write) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        os.chmod(tmp, 0o666 & ~umask)
-        write(tmp)
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def read_table(out_dir):
