@@ -12,6 +12,7 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
+from fmu_common.state import set_state_or_refuse
 from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
 from lic_controller.memory import MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
@@ -232,15 +233,7 @@ class LearningImpedanceController(Fmi2Slave):
         return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
 
     def _set_fmu_state(self, state):
-        self._restoring_state = True
-        try:
-            self._restore_state(state)
-        except Exception as exc:  # noqa: BLE001 - an exception would crash the host (see above)
-            self.core = None
-            self.init_error = f"fmi2SetFMUstate: the state cannot be restored: {type(exc).__name__}: {exc}"
-            self.log(self.init_error, Fmi2Status.error)
-        finally:
-            self._restoring_state = False
+        set_state_or_refuse(self, state)  # fmu_common.state
 
     def _restore_state(self, state):
         values = state["variables"]
