@@ -99,6 +99,13 @@ def _write_h5_atomic(path: Path, fill) -> None:
     write_atomic(path, write, ".h5")
 
 
+def _grid_attributes(h5, grid) -> None:
+    """The file-level attributes of ``trials.h5``: the grid and the signals it holds."""
+    h5.attrs["step_size"] = grid.step_size
+    h5.attrs["samples"] = grid.samples
+    h5.attrs["signals"] = ",".join(SIGNALS + ("w",))
+
+
 def trial_name(trial: int) -> str:
     return f"trial_{trial:03d}"
 
@@ -202,9 +209,7 @@ class ResultsWriter:
         grid = self.scenario.grid
 
         def fill(h5):
-            h5.attrs["step_size"] = grid.step_size
-            h5.attrs["samples"] = grid.samples
-            h5.attrs["signals"] = ",".join(SIGNALS + ("w",))
+            _grid_attributes(h5, grid)
             for k in sorted(files):
                 h5[trial_name(k)] = h5py.ExternalLink(f"{TRIAL_DIR}/{files[k].name}", "/")
 
@@ -254,9 +259,7 @@ class ResultsWriter:
         grid = self.scenario.grid
 
         def fill(h5):
-            h5.attrs["step_size"] = grid.step_size
-            h5.attrs["samples"] = grid.samples
-            h5.attrs["signals"] = ",".join(SIGNALS + ("w",))
+            _grid_attributes(h5, grid)
             for k in sorted(files):
                 with h5py.File(files[k], "r") as src:
                     _copy_group(src, h5.create_group(trial_name(k)))

@@ -197,17 +197,22 @@ def _in_section(exc: ParameterError, section: str, other) -> ParameterError:
     return ParameterError(full, exc.value, exc.allowed)
 
 
+def read_toml(path, what: str, error=None) -> dict:
+    """Read the TOML file ``path``; an unreadable or invalid file raises ``error``
+    (default :class:`ScenarioError`) whose message names ``what`` and the file."""
+    error = ScenarioError if error is None else error
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except OSError as exc:
+        raise error(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+
+
 def load_scenario(path: str | None = None, overrides: dict | None = None) -> Scenario:
     """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``."""
-    data: dict = {}
-    if path:
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise ScenarioError(f"cannot read scenario file {path!r}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ScenarioError(f"scenario file {path!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "scenario file", ScenarioError) if path else {}
     merged = merge(DEFAULT_SCENARIO, data)
     if overrides:
         merged = merge(merged, overrides)

@@ -57,12 +57,11 @@ import re
 import tempfile
 import threading
 import time
-import tomllib
 
 import numpy as np
 
 from .results import write_atomic
-from .scenario import DEFAULT_SCENARIO, ScenarioError, merge, scenario_from_dict
+from .scenario import DEFAULT_SCENARIO, ScenarioError, merge, read_toml, scenario_from_dict
 
 JOINT_NAMES = ("z1", "theta2", "theta3")
 """Column suffixes of the per-joint outcome columns, in the order of ``X``."""
@@ -213,13 +212,7 @@ class PlannedRun:
 def load_spec(path) -> SweepSpec:
     """Read a sweep spec TOML file (see the module docstring for its layout)."""
     path = Path(path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except OSError as exc:
-        raise SweepSpecError(f"cannot read sweep spec {str(path)!r}: {exc.strerror}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise SweepSpecError(f"sweep spec {str(path)!r} is not valid TOML: {exc}") from None
+    data = read_toml(path, "sweep spec", SweepSpecError)
     return spec_from_dict(data, base_dir=path.parent, default_name=path.stem, source=path)
 
 
@@ -288,13 +281,7 @@ def _base_data(data: dict, base_dir: Path) -> dict:
             raise SweepSpecError(f"sweep 'base' must be a file name, got {data['base']!r}")
         file = Path(data["base"])
         file = file if file.is_absolute() else base_dir / file
-        try:
-            with open(file, "rb") as fh:
-                base = merge(base, tomllib.load(fh))
-        except OSError as exc:
-            raise SweepSpecError(f"cannot read base scenario {str(file)!r}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise SweepSpecError(f"base scenario {str(file)!r} is not valid TOML: {exc}") from None
+        base = merge(base, read_toml(file, "base scenario", SweepSpecError))
     if "scenario" in data:
         base = merge(base, _table(data["scenario"], "scenario"))
     scenario_from_dict(base)  # the base itself must be valid; errors name the parameter
