@@ -1,28 +1,41 @@
-# Two commands do all the set-up on a fresh machine:
-#   make run    -- create .venv, install the project, run the paper's experiment (lic run)
-#   make test   -- create .venv, install the project with its test extra, run the tests
+# Two commands do all the set-up on a machine with Python >= 3.11 (with venv), gcc and make:
+#   make run    -- create .venv, install the project (runtime dependencies only), run the paper's
+#                  experiment (lic run); about a minute the first time
+#   make test   -- also install the test extra (pytest, ecospy with TBB from PyPI, libcosimpy, ...;
+#                  about 0.9 GB), run the test suite; several minutes
+# Afterwards the command line is .venv/bin/lic (or `. .venv/bin/activate`, then lic).
 PYTHON ?= python3
 VENV   ?= .venv
 BIN     = $(VENV)/bin
 
-.PHONY: run test venv bench clean
+.PHONY: run test venv venv-test bench clean
 
-$(BIN)/lic: pyproject.toml
+$(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[test]"
-	touch $(BIN)/lic
 
-venv: $(BIN)/lic
+# stamps: reinstall when pyproject.toml changes
+$(VENV)/.installed-runtime: pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e .
+	touch $@
+
+$(VENV)/.installed-test: $(VENV)/.installed-runtime
+	$(BIN)/python -m pip install --quiet -e ".[test]"
+	touch $@
+
+venv: $(VENV)/.installed-runtime
+
+venv-test: $(VENV)/.installed-test
 
 run: venv
 	$(BIN)/lic run
 
-test: venv
+test: venv-test
 	$(BIN)/python -m pytest
 
-bench: venv
+bench: venv-test
 	$(BIN)/python benchmarks/run.py
 
+# build products and caches only: results/ holds the user's runs and is never deleted here
 clean:
-	rm -rf build results .pytest_cache
+	rm -rf build .pytest_cache .hypothesis
