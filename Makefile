@@ -33,8 +33,9 @@ run: venv
 test: venv-test
 	$(BIN)/python -m pytest
 
+# benchmark 3 runs ecospy, whose engine needs the tbb wheel's libtbb.so.12 in $(VENV)/lib
 bench: venv-test
-	$(BIN)/python benchmarks/run.py
+	LD_LIBRARY_PATH="$(abspath $(VENV))/lib$${LD_LIBRARY_PATH:+:$$LD_LIBRARY_PATH}" $(BIN)/python benchmarks/run.py
 
 # build products and caches only: results/ holds the user's runs and is never deleted here
 clean:
