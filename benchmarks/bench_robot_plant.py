@@ -1,0 +1,175 @@
+"""The URDF robot plant's integrator: accuracy against a tight solve_ivp reference, and cost.
+
+Run from the project folder (needs the ``robots`` extra: pinocchio, example-robot-data)::
+
+    .venv/bin/python benchmarks/bench_robot_plant.py                  # both parts
+    .venv/bin/python benchmarks/bench_robot_plant.py --samples 1200   # a shorter replay
+
+1. A trial of the UR5 task (``examples/ur5-plane.toml``'s plant, reference and gains; the
+   learned profile of trial 0, i.e. feedback only) is run in-process and its joint torques
+   ``τ_j`` (held over each sample) are recorded.
+2. The torque sequence is replayed open loop with fixed-step RK4 and 1, 2, 4, 8 sub-steps
+   per sample (the plant's integrator, with its split at the plane's surface), and with
+   ``scipy.integrate.solve_ivp`` (DOP853, rtol 1e-12, atol 1e-12, the surface crossing as a
+   terminal event, restarted) as the reference.
+3. Reported per sub-step count: the largest *local* error (one sample from the reference's
+   state) and the largest *global* error over the replay, in the task space (position [m],
+   rotation [rad]) and in the contact force [N]; and the cost of one sample (integration
+   plus the outputs ``X, Ẋ, Ẍ, F`` and ``τ = J_Xᵀ T``), median of repetitions.
+
+Nothing here asserts a time.
+"""
+from __future__ import annotations
+
+import argparse
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "plant"))
+sys.path.insert(0, str(ROOT / "examples"))
+
+from robot_plant import RobotPlant  # noqa: E402
+from ur5_plane import UR5Task, run_trial  # noqa: E402
+
+
+def record_torques(task: UR5Task, samples: int):
+    """A feedback-only trial: initial state and the joint torque held over each sample."""
+    controller = task.controller(learning=False)
+    plant = task.plant(task.heights(1)[0])
+    q0, v0 = plant.q.copy(), plant.qd.copy()
+    tau = np.zeros((samples, plant.n))
+    h = task.grid.step_size
+    for j in range(samples):
+        T, _, _ = controller.step(plant.X, plant.Xdot, plant.force)
+        plant.set_torque(T)
+        tau[j] = plant.tau
+        plant.step(h)
+    return plant, q0, v0, tau
+
+
+def reference_replay(plant: RobotPlant, q0, v0, tau, h):
+    """``(q, q̇)`` at every sample by solve_ivp, split at the plane's surface."""
+    dyn = plant.dynamics
+    n = plant.n
+    out = np.zeros((tau.shape[0] + 1, 2 * n))
+    y = np.concatenate([q0, v0])
+    out[0] = y
+
+    def surface(t, y, u):
+        return dyn.depth(y[:n])
+
+    surface.terminal = True
+    for j in range(tau.shape[0]):
+        u = tau[j]
+        t0 = 0.0
+        while True:
+            sol = solve_ivp(lambda t, y: np.concatenate([y[n:], dyn.acc(y[:n], y[n:], u)[0]]),
+                            (t0, h), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                            events=surface, args=None)
+            y = sol.y[:, -1]
+            if sol.status == 1 and sol.t[-1] < h * (1 - 1e-12):   # stopped at the surface
+                t0 = sol.t[-1]
+                # step off the event so that it does not trigger again at once
+                f = lambda t, y: np.concatenate([y[n:], dyn.acc(y[:n], y[n:], u)[0]])  # noqa: E731
+                t1 = min(h, t0 + 1e-9)
+                y = solve_ivp(f, (t0, t1), y, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
+                t0 = t1
+                if t0 >= h:
+                    break
+                continue
+            break
+        out[j + 1] = y
+    return out
+
+
+def rk4_replay(plant: RobotPlant, q0, v0, tau, h, substeps, ref=None):
+    """``(q, q̇)`` at every sample by the plant's RK4; with ``ref`` each sample starts there
+    (local errors)."""
+    dyn = plant.dynamics
+    n = plant.n
+    out = np.zeros((tau.shape[0] + 1, 2 * n))
+    q, v = q0.copy(), v0.copy()
+    out[0, :n], out[0, n:] = q, v
+    for j in range(tau.shape[0]):
+        if ref is not None:
+            q, v = ref[j, :n].copy(), ref[j, n:].copy()
+        a1, _, d0 = dyn.acc(q, v, tau[j])
+        q, v, _ = dyn.integrate(q, v, a1, tau[j], h / substeps, substeps, d0)
+        out[j + 1, :n], out[j + 1, n:] = q, v
+    return out
+
+
+def task_errors(plant: RobotPlant, states, ref):
+    """Largest position [m], rotation [rad] and contact-force [N] differences."""
+    n = plant.n
+    pos = rot = force = 0.0
+    for y, r in zip(states, ref):
+        xa, ja, _ = plant.task.kinematics(y[:n], None, check=False)
+        xb, jb, _ = plant.task.kinematics(r[:n], None, check=False)
+        fa = plant.dynamics.contact_at(xa, ja[:3], y[n:])[0]
+        fb = plant.dynamics.contact_at(xb, jb[:3], r[n:])[0]
+        pos = max(pos, float(np.max(np.abs(xa[:3] - xb[:3]))))
+        rot = max(rot, float(np.max(np.abs(xa[3:6] - xb[3:6]))))
+        force = max(force, abs(fa - fb))
+    return pos, rot, force
+
+
+def sample_cost(task: UR5Task, substeps: int, samples: int, reps: int) -> float:
+    """Median cost of one plant sample [µs]: set_torque, Ẍ, step (outputs included)."""
+    plant0, _, _, tau = record_torques(task, 1)
+    del plant0, tau
+    controller = task.controller(learning=False)
+    plant = task.plant(task.heights(1)[0], substeps=substeps)
+    h = task.grid.step_size
+    Ts = []
+    for j in range(samples):                       # the torques of a real trial
+        T, _, _ = controller.step(plant.X, plant.Xdot, plant.force)
+        Ts.append(T.tolist())
+        plant.set_torque(T)
+        plant.step(h)
+    costs = []
+    for _ in range(reps):
+        plant = task.plant(task.heights(1)[0], substeps=substeps)
+        start = time.perf_counter()
+        for T in Ts:
+            plant.set_torque(T)
+            plant.acceleration
+            plant.step(h)
+        costs.append((time.perf_counter() - start) / samples * 1e6)
+    return statistics.median(costs)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--samples", type=int, default=3600, help="samples replayed (default 3600)")
+    ap.add_argument("--reps", type=int, default=5, help="repetitions of the cost measurement")
+    ap.add_argument("--substeps", default="1,2,4,8")
+    args = ap.parse_args(argv)
+    task = UR5Task.from_file(ROOT / "examples" / "ur5-plane.toml")
+    h = task.grid.step_size
+    plant, q0, v0, tau = record_torques(task, args.samples)
+    print(f"replay of {args.samples} samples of a feedback-only UR5 trial "
+          f"(contact crossings in it: {plant.crossings})")
+    t = time.perf_counter()
+    ref = reference_replay(plant, q0, v0, tau, h)
+    print(f"solve_ivp reference: {time.perf_counter() - t:.1f} s")
+    print("substeps | local max |Δp| [m] |Δφ| [rad] |ΔF| [N] | global max |Δp| [m] |Δφ| [rad] "
+          "|ΔF| [N] | cost [µs/sample]")
+    for s in (int(v) for v in args.substeps.split(",")):
+        local = rk4_replay(plant, q0, v0, tau, h, s, ref=ref)
+        glob = rk4_replay(plant, q0, v0, tau, h, s)
+        le = task_errors(plant, local, ref)
+        ge = task_errors(plant, glob, ref)
+        cost = sample_cost(task, s, min(args.samples, 1200), args.reps)
+        print(f"{s:8d} | {le[0]:.2e} {le[1]:.2e} {le[2]:.2e} | {ge[0]:.2e} {ge[1]:.2e} "
+              f"{ge[2]:.2e} | {cost:.1f}")
+
+
+if __name__ == "__main__":
+    main()
