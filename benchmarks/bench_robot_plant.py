@@ -61,29 +61,22 @@ def reference_replay(plant: RobotPlant, q0, v0, tau, h):
     y = np.concatenate([q0, v0])
     out[0] = y
 
-    def surface(t, y, u):
+    def surface(t, y):
         return dyn.depth(y[:n])
 
     surface.terminal = True
+    tight = dict(method="DOP853", rtol=1e-12, atol=1e-12)
     for j in range(tau.shape[0]):
         u = tau[j]
-        t0 = 0.0
-        while True:
-            sol = solve_ivp(lambda t, y: np.concatenate([y[n:], dyn.acc(y[:n], y[n:], u)[0]]),
-                            (t0, h), y, method="DOP853", rtol=1e-12, atol=1e-12,
-                            events=surface, args=None)
-            y = sol.y[:, -1]
-            if sol.status == 1 and sol.t[-1] < h * (1 - 1e-12):   # stopped at the surface
-                t0 = sol.t[-1]
-                # step off the event so that it does not trigger again at once
-                f = lambda t, y: np.concatenate([y[n:], dyn.acc(y[:n], y[n:], u)[0]])  # noqa: E731
-                t1 = min(h, t0 + 1e-9)
-                y = solve_ivp(f, (t0, t1), y, method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1]
-                t0 = t1
-                if t0 >= h:
-                    break
-                continue
-            break
+
+        def rhs(t, y):
+            return np.concatenate([y[n:], dyn.acc(y[:n], y[n:], u)[0]])
+
+        sol = solve_ivp(rhs, (0.0, h), y, events=surface, **tight)
+        y = sol.y[:, -1]
+        if sol.status == 1 and sol.t[-1] < h:     # stopped at the surface: on to the end
+            # (a second crossing within one sample does not occur in this replay)
+            y = solve_ivp(rhs, (sol.t[-1], h), y, **tight).y[:, -1]
         out[j + 1] = y
     return out
 
@@ -122,8 +115,6 @@ def task_errors(plant: RobotPlant, states, ref):
 
 def sample_cost(task: UR5Task, substeps: int, samples: int, reps: int) -> float:
     """Median cost of one plant sample [µs]: set_torque, Ẍ, step (outputs included)."""
-    plant0, _, _, tau = record_torques(task, 1)
-    del plant0, tau
     controller = task.controller(learning=False)
     plant = task.plant(task.heights(1)[0], substeps=substeps)
     h = task.grid.step_size

@@ -51,6 +51,7 @@ class Dynamics:
         fk, place, fjac, aba = (pin.forwardKinematics, pin.updateFramePlacement,
                                 pin.computeFrameJacobian, pin.aba)
         world = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        convention = pin.Convention.WORLD
         tanh = np.tanh
 
         def depth(q):
@@ -66,17 +67,24 @@ class Dynamics:
             return (f, jn) if f > 0.0 else (0.0, jn)
 
         def acc(q, v, tau):
-            """``(q̈, f, δ)`` at ``(q, q̇)`` with joint torque ``τ`` [rad/s², N, m]."""
-            d = depth(q)
+            """``(q̈, f, δ)`` at ``(q, q̇)`` with joint torque ``τ`` [rad/s², N, m].
+
+            ABA in pinocchio's WORLD convention also places the joints, so the tool point
+            (and the depth) comes from it without another forward-kinematics pass; in
+            contact ABA runs again with the plane's push.
+            """
             u = tau - viscous * v
             if has_coulomb:
                 u = u - coulomb * tanh(v * inv_vc)
+            a = aba(model, data, q, v, u, convention)
+            p = place(model, data, frame).translation
+            d = height - (nx * p[0] + ny * p[1] + nz * p[2])
             f = 0.0
             if contact and d > 0.0:
                 f, jn = push(q, v, d)
                 if f:
-                    u = u + f * jn                       # J_vᵀ (f n)
-            return aba(model, data, q, v, u), f, d
+                    a = aba(model, data, q, v, u + f * jn, convention)   # + J_vᵀ (f n)
+            return a, f, d
 
         def contact_state(q, v):
             """``(f, δ)`` at ``(q, q̇)``: the plane's push [N] and the depth [m]."""
@@ -150,16 +158,21 @@ class Dynamics:
             Returns ``(q, q̇, crossings)``.
             """
             crossings = 0
+            last = substeps - 1
             for i in range(substeps):
-                if i:
-                    a1, _, d0 = acc(q, v, tau)
                 qn, vn = rk4(q, v, a1, tau, dt)
-                if contact:
-                    d1 = depth(qn)
-                    if (d1 > 0.0) != (d0 > 0.0):
-                        qn, vn = split(q, v, a1, tau, dt, d0)
-                        crossings += 1
-                q, v = qn, vn
+                if i < last:
+                    an, _, d1 = acc(qn, vn, tau)      # the next sub-step's first stage
+                else:
+                    an, d1 = None, (depth(qn) if contact else d0)
+                if contact and (d1 > 0.0) != (d0 > 0.0):
+                    qn, vn = split(q, v, a1, tau, dt, d0)
+                    crossings += 1
+                    if i < last:
+                        an, _, d1 = acc(qn, vn, tau)
+                    else:
+                        d1 = depth(qn)
+                q, v, a1, d0 = qn, vn, an, d1
             return q, v, crossings
 
         self.rk4, self.integrate = rk4, integrate

@@ -179,20 +179,22 @@ def sampled_model(plant: RobotPlant, reference, times, step_size: float):
     Notes
     -----
     The continuous Jacobians are taken at the middle of each sample (as the SCARA analysis
-    does) and held over it; the outputs and the torque map ``J_X(q_j)ᵀ`` at ``t_j``.
+    does) and held over it; the outputs and the torque map ``J_X(q_j)ᵀ`` at ``t_j``; ``s`` at
+    ``t_j + h`` in the coordinates of the reference there (so ``times`` need not be the
+    whole grid: a stride reuses ``A_j`` for the samples after ``t_j``).
     """
     lin = Linearization(plant)
     n = plant.n
     h = float(step_size)
     times = np.asarray(times, dtype=float)
-    xs, vs, acs = reference.sample(times)
-    xm, vm, am = reference.sample(times + 0.5 * h)
-    q, qd, qdd = reference_joint_states(plant, xs, vs, acs)
-    qm, qdm, qddm = reference_joint_states(plant, xm, vm, am, seed=q[0])
+    q, qd, qdd = reference_joint_states(plant, *reference.sample(times))
+    qm, qdm, qddm = reference_joint_states(plant, *reference.sample(times + 0.5 * h), seed=q[0])
+    qn, qdn, _ = reference_joint_states(plant, *reference.sample(times + h), seed=q[0])
     N = times.size
     aug = np.zeros((N, 3 * n, 3 * n))
     aug[:, :n, n:2 * n] = np.eye(n)
-    trans = np.zeros((N, 2 * n, 2 * n))        # s = trans @ [δq, δq̇]
+    trans = np.zeros((N, 2 * n, 2 * n))        # s = trans @ [δq, δq̇] at t_j
+    nxt = np.zeros((N, 2 * n, 2 * n))          # ... at t_j + h
     held = np.zeros((N, n, n))                 # ∂(J_X(q_j)ᵀ T_d,j)/∂q_j
     jt = np.zeros((N, n, n))                   # J_X(q_j)ᵀ
     force = np.zeros((N, n, 2 * n))
@@ -212,6 +214,10 @@ def sampled_model(plant: RobotPlant, reference, times, step_size: float):
         trans[j, n:, n:] = jac
         held[j] = g
         jt[j] = jac.T
+        jac1, jd1, _ = lin.task_jacobians(qn[j], qdn[j], torque[j])
+        nxt[j, :n, :n] = jac1
+        nxt[j, n:, :n] = jd1
+        nxt[j, n:, n:] = jac1
         f, dfdq, dfdv, _ = lin.contact(q[j], qd[j])
         if f:
             joint_force = np.hstack([dfdq, dfdv])          # ∂f/∂[δq, δq̇]
@@ -219,7 +225,6 @@ def sampled_model(plant: RobotPlant, reference, times, step_size: float):
     disc = _expm_batch(aug * h)
     phi, gam = disc[:, :2 * n, :2 * n], disc[:, :2 * n, 2 * n:]
     inv = np.linalg.inv(trans)
-    nxt = np.concatenate([trans[1:], trans[-1:]])           # the last sample: hold
     # joint form: x[j+1] = Φ x[j] + Γ (J_jᵀ δT + G_j δq_j)
     a_joint = phi.copy()
     a_joint[:, :, :n] += gam @ held

@@ -160,10 +160,10 @@ class RobotPlant:
         a1 = self._joint_acceleration()
         q, qd, crossings = self.dynamics.integrate(self.q, self.qd, a1, self.tau,
                                                    step_size / n, n, self._depth)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        outputs = self._outputs_at(q, qd)          # raises before anything is changed
+        if not math.isfinite(float(outputs[2] @ outputs[2])):   # Ẋ (a NaN q already failed J_X)
             raise SingularityError(f"the joint state is not finite after the step (q = {q.tolist()}, "
                                    f"q̇ = {qd.tolist()}): the torque {self.tau.tolist()} is too large")
-        outputs = self._outputs_at(q, qd)          # raises before anything is changed
         self.q, self.qd = q, qd
         self.crossings += crossings
         self._publish(*outputs)
