@@ -15,7 +15,9 @@ Run from the project folder (needs the ``robots`` extra: pinocchio, example-robo
 3. Reported per sub-step count: the largest *local* error (one sample from the reference's
    state) and the largest *global* error over the replay, in the task space (position [m],
    rotation [rad]) and in the contact force [N]; and the cost of one sample (integration
-   plus the outputs ``X, Ẋ, Ẍ, F`` and ``τ = J_Xᵀ T``), median of repetitions.
+   plus the outputs ``X, Ẋ, Ẍ, F`` and ``τ = J_Xᵀ T``) in process time, per chunk of 60
+   samples: the smallest chunk and the median, with one pinocchio ``aba`` call measured the
+   same way as the yardstick of the machine's state.
 
 Nothing here asserts a time.
 """
@@ -113,33 +115,52 @@ def task_errors(plant: RobotPlant, states, ref):
     return pos, rot, force
 
 
-def sample_cost(task: UR5Task, substeps: int, samples: int, reps: int) -> float:
-    """Median cost of one plant sample [µs]: set_torque, Ẍ, step (outputs included)."""
+def sample_cost(task: UR5Task, substeps: int, reps: int, chunk: int = 60):
+    """Cost of one plant sample [µs]: ``set_torque``, ``Ẍ``, ``step`` (outputs included).
+
+    Process time per chunk of ``chunk`` samples of a recorded trial's torques, over ``reps``
+    replays: the smallest chunk and the median (a shared machine inflates the median).
+    """
     controller = task.controller(learning=False)
-    plant = task.plant(task.heights(1)[0], substeps=substeps)
+    plant = task.plant(task.heights(1)[0])
     h = task.grid.step_size
     Ts = []
-    for j in range(samples):                       # the torques of a real trial
+    for _ in range(task.grid.samples):             # the torques of a real trial
         T, _, _ = controller.step(plant.X, plant.Xdot, plant.force)
         Ts.append(T.tolist())
-        plant.set_torque(T)
-        plant.step(h)
+        plant.step(h, T)
     costs = []
     for _ in range(reps):
         plant = task.plant(task.heights(1)[0], substeps=substeps)
-        start = time.perf_counter()
-        for T in Ts:
-            plant.set_torque(T)
-            plant.acceleration
-            plant.step(h)
-        costs.append((time.perf_counter() - start) / samples * 1e6)
-    return statistics.median(costs)
+        for start in range(0, len(Ts), chunk):
+            t = time.process_time()
+            for T in Ts[start:start + chunk]:
+                plant.set_torque(T)
+                plant.acceleration
+                plant.step(h)
+            costs.append((time.process_time() - t) / len(Ts[start:start + chunk]) * 1e6)
+    return min(costs), statistics.median(costs)
+
+
+def aba_cost(plant: RobotPlant, reps: int = 200, calls: int = 50):
+    """One pinocchio ``aba`` call [µs], smallest and median of ``reps`` batches (the yardstick)."""
+    import pinocchio as pin
+    model = plant.robot_model.model
+    data = model.createData()
+    q, v, tau = plant.q.copy(), np.full(plant.n, 0.1), np.ones(plant.n)
+    costs = []
+    for _ in range(reps):
+        t = time.process_time()
+        for _ in range(calls):
+            pin.aba(model, data, q, v, tau)
+        costs.append((time.process_time() - t) / calls * 1e6)
+    return min(costs), statistics.median(costs)
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=3600, help="samples replayed (default 3600)")
-    ap.add_argument("--reps", type=int, default=5, help="repetitions of the cost measurement")
+    ap.add_argument("--reps", type=int, default=3, help="replays of the trial for the cost")
     ap.add_argument("--substeps", default="1,2,4,8")
     args = ap.parse_args(argv)
     task = UR5Task.from_file(ROOT / "examples" / "ur5-plane.toml")
@@ -150,16 +171,18 @@ def main(argv=None):
     t = time.perf_counter()
     ref = reference_replay(plant, q0, v0, tau, h)
     print(f"solve_ivp reference: {time.perf_counter() - t:.1f} s")
+    lo, med = aba_cost(plant)
+    print(f"yardstick: one pinocchio aba call {lo:.2f} µs (smallest batch), {med:.2f} µs (median)")
     print("substeps | local max |Δp| [m] |Δφ| [rad] |ΔF| [N] | global max |Δp| [m] |Δφ| [rad] "
-          "|ΔF| [N] | cost [µs/sample]")
+          "|ΔF| [N] | cost [µs/sample] smallest chunk, median")
     for s in (int(v) for v in args.substeps.split(",")):
         local = rk4_replay(plant, q0, v0, tau, h, s, ref=ref)
         glob = rk4_replay(plant, q0, v0, tau, h, s)
         le = task_errors(plant, local, ref)
         ge = task_errors(plant, glob, ref)
-        cost = sample_cost(task, s, min(args.samples, 1200), args.reps)
+        lo, med = sample_cost(task, s, args.reps)
         print(f"{s:8d} | {le[0]:.2e} {le[1]:.2e} {le[2]:.2e} | {ge[0]:.2e} {ge[1]:.2e} "
-              f"{ge[2]:.2e} | {cost:.1f}")
+              f"{ge[2]:.2e} | {lo:.1f}, {med:.1f}", flush=True)
 
 
 if __name__ == "__main__":

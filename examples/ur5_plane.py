@@ -180,8 +180,22 @@ def main(argv=None):
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "examples" / "ur5-plane.toml"))
     ap.add_argument("--trials", type=int, default=None)
     ap.add_argument("--json", default=None, help="write the per-trial RMS errors here")
+    ap.add_argument("--analyze", action="store_true",
+                    help="instead of the trials: the lifted learning map (contact and free motion) "
+                         "and the predicted against the simulated contraction in free motion")
     args = ap.parse_args(argv)
     task = UR5Task.from_file(args.scenario)
+    if args.analyze:
+        for name, ks in (("contact", None), ("free", 0.0)):
+            report, model = analyze(task, ks, trials=5)
+            for axes, entry in report.items():
+                print(f"{name:7s} {axes:6s} spectral radius {entry['spectral_radius']:.4f}  "
+                      f"||G^k||, k = 1..5: {np.round(entry['power_norms'], 3).tolist()}", flush=True)
+        for row in contraction(task, 5, model=model):
+            print(f"free motion, trial {row['trial']} -> {row['trial'] + 1}: contraction "
+                  f"||z_k+1||/||z_k|| predicted {np.round(row['predicted'], 3).tolist()} "
+                  f"simulated {np.round(row['simulated'], 3).tolist()}")
+        return
 
     def progress(k, rec, w, w0):
         ratio = " ".join(f"{v:6.3f}" for v in w / w0)
@@ -200,10 +214,6 @@ def main(argv=None):
         Path(args.json).write_text(json.dumps({"axes": list(AXES[:task.target.n]),
                                                "rms_impedance_error": w.tolist(),
                                                "ratio_last_to_first": ratio.tolist()}, indent=1))
-
-
-if __name__ == "__main__":
-    main()
 
 
 # -- the lifted learning map of the linearised loop (the analysis' machinery) -------------
@@ -271,3 +281,29 @@ def analyze(task: UR5Task, stiffness: float | None = None, trials: int = 10, str
         out[name] = {"spectral_radius": sub.spectral_radius(),
                      "power_norms": sub.power_norms(trials, tol=1e-4, max_iter=40).tolist()}
     return out, model
+
+
+def contraction(task: UR5Task, trials: int = 4, stride: int = 1, model=None):
+    """Per-trial contraction of ``z`` per axis in free motion: the lifted map's prediction
+    ``||G z_k|| / ||z_k||`` against the simulation's ``||z_{k+1}|| / ||z_k||``."""
+    free = PlaneParameters(task.plane.normal, task.plane.height, 0.0, 0.0)
+    task = UR5Task(**{**task.__dict__, "plane": free})
+    model = model or lifted_model(task, 0.0, stride)[0]
+    controller = task.controller()
+    zs = []
+    for k in range(trials):
+        if k:
+            controller.next_trial()
+        run_trial(task, controller, free.height)
+        zs.append(controller.z_record.copy())
+    rows = []
+    for k in range(trials - 1):
+        norm = np.linalg.norm(zs[k], axis=0)
+        rows.append({"trial": k,
+                     "predicted": (np.linalg.norm(model.predict(zs[k]), axis=0) / norm).tolist(),
+                     "simulated": (np.linalg.norm(zs[k + 1], axis=0) / norm).tolist()})
+    return rows
+
+
+if __name__ == "__main__":
+    main()

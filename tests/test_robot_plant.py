@@ -335,5 +335,18 @@ def test_rk4_with_its_contact_split_matches_a_tight_solve_ivp():
     for s in (1, 2):
         got = _replay_rk4(plant, q0, v0, torques, s)
         errors[s] = float(np.max(np.abs(got[:, :6] - ref[:, :6])))
-    assert errors[2] < 1e-7                   # rad, over 150 samples (the default, 2 sub-steps)
+    assert errors[1] < 3e-6                   # rad, over 150 samples open loop (measured 1.6e-6)
     assert errors[1] / errors[2] > 8.0        # fourth order: ~16 per halving
+
+
+def test_too_few_substeps_for_the_fastest_mode_are_refused():
+    """Without the drives' armature the last wrist joint (0.017 kg m²) under the smooth Coulomb
+    model's slope decays at ~970 1/s: one RK4 step of 1/244 s would be unstable."""
+    plant = plant_at(armature=0.0)
+    with pytest.raises(ParameterError) as err:
+        plant.step(H)
+    assert err.value.name == "robot.substeps" and "at least 2" in str(err.value)
+    plant = plant_at(armature=0.0, substeps=2)
+    for _ in range(50):
+        plant.step(H, np.linalg.solve(plant.task.jacobian(plant.q).T, gravity_torque(plant, plant.q)))
+    assert all(math.isfinite(v) for v in plant.X + plant.Xdot)

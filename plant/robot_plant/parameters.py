@@ -134,7 +134,7 @@ class RobotParameters:
     armature: tuple = (0.4, 0.4, 0.4, 0.1, 0.1, 0.1)
     initial_configuration: tuple = UR5_START
     orientation_reference: tuple | None = None
-    substeps: int = 2
+    substeps: int = 1
     condition_bound: float = 200.0
     rotation_bound: float = 0.5 * math.pi
 

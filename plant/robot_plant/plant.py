@@ -68,6 +68,7 @@ class RobotPlant:
         self.n = self.task.n
         self._normal = np.array(plane.normal)
         self.crossings = 0
+        self._checked_step = None
         self.reset(initial_position)
 
     # -- state ----------------------------------------------------------------------------
@@ -157,6 +158,8 @@ class RobotPlant:
         if not (isinstance(step_size, (int, float)) and step_size > 0.0 and math.isfinite(step_size)):
             raise ParameterError("step_size", step_size, "a finite number of seconds > 0")
         n = self.robot.substeps
+        if step_size != self._checked_step:
+            self._check_substeps(step_size)
         a1 = self._joint_acceleration()
         q, qd, crossings = self.dynamics.integrate(self.q, self.qd, a1, self.tau,
                                                    step_size / n, n, self._depth)
@@ -168,6 +171,44 @@ class RobotPlant:
         self.crossings += crossings
         self._publish(*outputs)
         self.tau = self._jac.T @ np.array(self.T)  # T held, mapped with J_X(q_{j+1})
+
+    RK4_LIMIT = 2.5
+    """Largest ``λ h_sub`` accepted for the fastest mode (RK4 is stable to about 2.8)."""
+
+    def fastest_mode(self) -> float:
+        """Estimate of the plant's fastest rate at the current configuration [1/s].
+
+        The larger of the friction's fastest decay rate (the largest generalised eigenvalue
+        of ``(diag(b + F_c / v_c), M̄)``, the smooth Coulomb model's slope at rest) and the
+        contact's frequency ``sqrt(K_s · n J_v M̄⁻¹ J_vᵀ n)``.
+        """
+        pin = self.task.pin
+        model = self.robot_model.model
+        data = model.createData()
+        mass = pin.crba(model, data, self.q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        rm = self.robot_model
+        damping = rm.viscous + rm.coulomb / self.robot.coulomb_velocity
+        chol = np.linalg.cholesky(mass)
+        inv = np.linalg.inv(chol)
+        rate = float(np.max(np.linalg.eigvalsh(inv @ np.diag(damping) @ inv.T)))
+        if self.plane.stiffness > 0.0:
+            jn = self._normal @ self._jac[:3]
+            rate = max(rate, math.sqrt(self.plane.stiffness * float(jn @ np.linalg.solve(mass, jn))))
+        return rate
+
+    def _check_substeps(self, step_size: float) -> None:
+        """Refuse a sub-step too long for RK4 on the fastest mode (a NaN would follow)."""
+        rate = self.fastest_mode()
+        n = self.robot.substeps
+        if rate * step_size / n > self.RK4_LIMIT:
+            need = math.ceil(rate * step_size / self.RK4_LIMIT)
+            raise ParameterError("robot.substeps", n,
+                                 f"at least {need} for a step of {step_size:g} s: the plant's "
+                                 f"fastest mode is {rate:.4g} 1/s (friction b + F_c/v_c on the "
+                                 f"joint inertia, or the plane's stiffness), RK4 needs "
+                                 f"rate x sub-step <= {self.RK4_LIMIT}")
+        self._checked_step = step_size
 
     # -- snapshots ------------------------------------------------------------------------
     def get_state(self) -> dict:
