@@ -18,6 +18,8 @@ Run from the project folder (needs the ``robots`` extra: pinocchio, example-robo
    plus the outputs ``X, Ẋ, Ẍ, F`` and ``τ = J_Xᵀ T``) in process time, per chunk of 60
    samples: the smallest chunk and the median, with one pinocchio ``aba`` call measured the
    same way as the yardstick of the machine's state.
+4. The closed loop: three learning trials with 1, 2, 4 sub-steps against 8 (largest
+   difference of ``X`` and ``F`` in the third trial, and of its RMS impedance error).
 
 Nothing here asserts a time.
 """
@@ -37,7 +39,8 @@ sys.path.insert(0, str(ROOT / "plant"))
 sys.path.insert(0, str(ROOT / "examples"))
 
 from robot_plant import RobotPlant  # noqa: E402
-from ur5_plane import UR5Task, run_trial  # noqa: E402
+from robot_plant import RobotParameters  # noqa: E402
+from ur5_plane import UR5Task, run  # noqa: E402
 
 
 def record_torques(task: UR5Task, samples: int):
@@ -157,6 +160,19 @@ def aba_cost(plant: RobotPlant, reps: int = 200, calls: int = 50):
     return min(costs), statistics.median(costs)
 
 
+def closed_loop_difference(task: UR5Task, substeps: int, reference: int = 8, trials: int = 3):
+    """Three learning trials with ``substeps`` against ``reference`` sub-steps: the largest
+    difference of ``X`` [m, rad] and ``F`` [N] in the last trial and of its RMS (36), relative."""
+    out = []
+    for s in (substeps, reference):
+        t = UR5Task(**{**task.__dict__,
+                       "robot": RobotParameters(**{**task.robot.__dict__, "substeps": s})})
+        out.append(run(t, trials))
+    (w, _, last), (w_ref, _, last_ref) = out
+    return (float(np.max(np.abs(last.X - last_ref.X))), float(np.max(np.abs(last.F - last_ref.F))),
+            float(np.max(np.abs(w[-1] - w_ref[-1]) / w_ref[-1])))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=3600, help="samples replayed (default 3600)")
@@ -183,6 +199,12 @@ def main(argv=None):
         lo, med = sample_cost(task, s, args.reps)
         print(f"{s:8d} | {le[0]:.2e} {le[1]:.2e} {le[2]:.2e} | {ge[0]:.2e} {ge[1]:.2e} "
               f"{ge[2]:.2e} | {lo:.1f}, {med:.1f}", flush=True)
+    print("closed loop (3 learning trials) against 8 sub-steps: max |ΔX| [m, rad], max |ΔF| [N], "
+          "max relative Δ RMS(36) of the last trial")
+    for s in (int(v) for v in args.substeps.split(",")):
+        if s < 8:
+            dx, df, dw = closed_loop_difference(task, s)
+            print(f"{s:8d} | {dx:.2e} {df:.2e} {dw:.2e}", flush=True)
 
 
 if __name__ == "__main__":

@@ -180,11 +180,36 @@ def main(argv=None):
     ap.add_argument("scenario", nargs="?", default=str(ROOT / "examples" / "ur5-plane.toml"))
     ap.add_argument("--trials", type=int, default=None)
     ap.add_argument("--json", default=None, help="write the per-trial RMS errors here")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=JSON",
+                    help="override a controller key, e.g. --set 'k1=[200,200,200,15,12,4]'")
+    ap.add_argument("--robot", action="append", default=[], metavar="KEY=JSON",
+                    help="override a robot key, e.g. --robot coulomb_friction=0")
+    ap.add_argument("--plane-stiffness", type=float, default=None, help="K_s [N/m]")
+    ap.add_argument("--kinematics", action="store_true",
+                    help="instead of the trials: task-space inertia, cond(J_X) and the fastest "
+                         "mode along the reference")
     ap.add_argument("--analyze", action="store_true",
                     help="instead of the trials: the lifted learning map (contact and free motion) "
                          "and the predicted against the simulated contraction in free motion")
     args = ap.parse_args(argv)
     task = UR5Task.from_file(args.scenario)
+    if args.set:
+        task = task.with_controller(**{k: json.loads(v) for k, v in
+                                       (item.split("=", 1) for item in args.set)})
+    if args.robot:
+        changes = {k: json.loads(v) for k, v in (item.split("=", 1) for item in args.robot)}
+        changes = {k: tuple(v) if isinstance(v, list) else v for k, v in changes.items()}
+        task = UR5Task(**{**task.__dict__,
+                          "robot": RobotParameters(**{**task.robot.__dict__, **changes})})
+    if args.plane_stiffness is not None:
+        task = UR5Task(**{**task.__dict__, "plane": PlaneParameters(
+            task.plane.normal, task.plane.height, args.plane_stiffness, task.plane.damping)})
+    if args.kinematics:
+        for row in kinematics_along(task):
+            print(f"t = {row['time']:6.3f} s: diag Λ = {np.round(row['inertia'], 3).tolist()}  "
+                  f"cond J_X = {row['condition']:.2f}  fastest mode {row['fastest']:.1f} 1/s  "
+                  f"eig(Λ⁻¹ diag Λ) = {np.round(row['coupling'], 2).tolist()}")
+        return
     if args.analyze:
         for name, ks in (("contact", None), ("free", 0.0)):
             report, model = analyze(task, ks, trials=5)
@@ -302,6 +327,33 @@ def contraction(task: UR5Task, trials: int = 4, stride: int = 1, model=None):
         rows.append({"trial": k,
                      "predicted": (np.linalg.norm(model.predict(zs[k]), axis=0) / norm).tolist(),
                      "simulated": (np.linalg.norm(zs[k + 1], axis=0) / norm).tolist()})
+    return rows
+
+
+def kinematics_along(task: UR5Task, every: int = 300):
+    """Along the reference: the diagonal of the task-space inertia ``Λ = (J_X M̄⁻¹ J_Xᵀ)⁻¹`` of
+    (4), the eigenvalues of ``Λ⁻¹ diag(Λ)`` (how a diagonal gain proportional to ``diag(Λ)``
+    spreads over the coupled modes), the condition number of ``J_X`` and the plant's fastest
+    mode (:meth:`RobotPlant.fastest_mode`)."""
+    import pinocchio as pin
+    plant = task.plant(task.plane.height)
+    model = plant.robot_model.model
+    data = model.createData()
+    times = np.arange(0, task.grid.samples, every) * task.grid.step_size
+    xd, _, _ = task.trajectory.sample(times)
+    q = plant.q
+    rows = []
+    for t, x in zip(times, xd):
+        q = plant.task.inverse(x, q)
+        jac = plant.task.jacobian(q)
+        mass = pin.crba(model, data, q)
+        mass = np.triu(mass) + np.triu(mass, 1).T
+        lam = np.linalg.inv(jac @ np.linalg.solve(mass, jac.T))
+        plant.set_state({"q": q.tolist(), "qd": [0.0] * plant.n, "T": [0.0] * plant.n,
+                         "tau": [0.0] * plant.n})
+        coupling = np.sort(np.linalg.eigvals(np.linalg.solve(lam, np.diag(np.diag(lam)))).real)
+        rows.append({"time": float(t), "inertia": np.diag(lam).tolist(), "coupling": coupling.tolist(),
+                     "condition": plant.task.condition(jac), "fastest": plant.fastest_mode()})
     return rows
 
 

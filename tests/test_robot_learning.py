@@ -13,9 +13,8 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-for sub in ("plant", "examples"):
-    if str(ROOT / sub) not in sys.path:    # until robot_plant is a package of pyproject.toml
-        sys.path.insert(0, str(ROOT / sub))
+if str(ROOT / "plant") not in sys.path:    # until robot_plant is a package of pyproject.toml
+    sys.path.insert(0, str(ROOT / "plant"))
 
 pytest.importorskip(
     "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")
