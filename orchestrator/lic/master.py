@@ -11,6 +11,10 @@ initialises, and steps ``N`` samples of ``h``:
 * **Jacobi** (what most engines do): both FMUs step from ``t_j`` on the values exchanged at
   ``t_j``; the plant applies ``T_{j-1}``, one sample later than Gauss-Seidel.
 
+Both are data, :data:`ORDERINGS`: the calls of one sample in order (:class:`Call`: which
+values are exchanged before which ``doStep``), which the one stepping loop
+(:meth:`CoSimulation._step`) runs for every sample. A new master algorithm is a new entry.
+
 The hot loop calls the FMUs' ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` through ctypes
 directly, with ready-made arguments: the value-reference arrays and pointers into the rows
 of one record buffer, so each value goes from one FMU to the other and into the trial's
@@ -18,7 +22,8 @@ record without becoming a Python object; every status is checked.
 """
 from __future__ import annotations
 
-from ctypes import byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from ctypes import addressof, byref, c_double, c_int, c_size_t, c_uint, c_void_p
+from dataclasses import dataclass
 import os
 import time
 
@@ -107,10 +112,6 @@ def _vrs(md, names):
     if missing:
         raise KeyError(f"{md.modelName} has no variables {missing}")
     return [by_name[n] for n in names]
-
-
-def _vec(name):
-    return [f"{name}[{i}]" for i in (1, 2, 3)]
 
 
 class _Fmu:
@@ -260,11 +261,69 @@ def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
     return p
 
 
-# columns of the per-trial record buffer, and byte offsets within a row
+@dataclass(frozen=True)
+class Call:
+    """One call of a master step, on the FMI interface of one FMU (or on the sensors).
+
+    Attributes
+    ----------
+    fmu : {"plant", "controller", "sensors"}
+        Whose function is called; ``"sensors"`` is the measurement stage between the plant's
+        outputs and the controller's inputs (:class:`lic.trial.MeasurementNoise`).
+    action : {"get", "set", "step", "measure"}
+        ``fmi2GetReal`` into the record, ``fmi2SetReal`` from it, ``fmi2DoStep`` over
+        ``[t_j, t_j + h)``, or the sensors measuring this sample's plant outputs.
+    signals : tuple of str
+        Signals of the record (:data:`lic.trial.SIGNALS`, three values each) that are read
+        or written, contiguous in the record row (:data:`_COLUMNS`) and in this order.
+    sample : {0, -1}
+        ``set``: the values of this sample ``j`` or of the previous one (``T_{j-1}``; zero
+        before the first sample).
+    measured : bool
+        ``set``: the values as the sensors measured them (the record's when no sensor model
+        is on) rather than the record's.
+    """
+
+    fmu: str
+    action: str
+    signals: tuple = ()
+    sample: int = 0
+    measured: bool = False
+
+
+_MEASURED, _CONTROLS = ("X", "Xdot", "F"), ("T", "z", "m")
+"""The plant outputs the controller measures (34), and the controller outputs (13), (15), (14)."""
+
+ORDERINGS = {
+    # a digital controller: it samples at t_j and its T_j acts over [t_j, t_{j+1})
+    "gauss-seidel": (
+        Call("plant", "get", _MEASURED),
+        Call("sensors", "measure"),
+        Call("controller", "set", _MEASURED, measured=True),
+        Call("controller", "step"),
+        Call("controller", "get", _CONTROLS),
+        Call("plant", "set", ("T",)),
+        Call("plant", "get", ("Xddot",)),
+        Call("plant", "step"),
+    ),
+    # both FMUs step on the values exchanged at t_j: the plant still holds T_{j-1}
+    "jacobi": (
+        Call("plant", "get", _MEASURED),
+        Call("sensors", "measure"),
+        Call("controller", "set", _MEASURED, measured=True),
+        Call("plant", "set", ("T",), sample=-1),
+        Call("plant", "get", ("Xddot",)),
+        Call("controller", "step"),
+        Call("plant", "step"),
+        Call("controller", "get", _CONTROLS),
+    ),
+}
+"""The master algorithms as data: the calls of one sample ``j``, in order (see the module
+docstring). :meth:`CoSimulation.run_trial` steps every sample through the algorithm's calls."""
+
 _COLUMNS = {"X": 0, "Xdot": 3, "F": 6, "T": 9, "z": 12, "m": 15, "Xddot": 18}
+"""First column of each signal in a row of the per-trial record buffer."""
 _WIDTH = 21
-_T = 9 * 8
-_XDDOT = 18 * 8
 
 
 class CoSimulation:
@@ -285,7 +344,7 @@ class CoSimulation:
     def __init__(self, controller_fmu, plant_fmu, controller_name: str = "controller",
                  plant_name: str = "plant", algorithm: str = "gauss-seidel",
                  memory_file: str = ""):
-        if algorithm not in ("gauss-seidel", "jacobi"):
+        if algorithm not in ORDERINGS:
             raise ValueError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
         self.algorithm = algorithm
         self.memory_file = memory_file
@@ -309,9 +368,10 @@ class CoSimulation:
         p.start(plant_parameters(scenario, contact_height), grid.duration)
         rec = TrialRecord.empty(trial, n, h, contact_height)
         noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
-        buf, rows = self._buffer(n)
+        calls = self._calls(n, h, noise)
+        buf, _ = self._buffer(n)
         start = time.perf_counter()
-        self._loop(n, h, rows, buf, noise)
+        self._step(n, h, calls)
         rec.wall_time_s = time.perf_counter() - start
         for name, column in _COLUMNS.items():
             getattr(rec, name)[:] = buf[:, column:column + 3]
@@ -319,7 +379,7 @@ class CoSimulation:
         rec.extra["controller_trial_index"] = c.get_integer("trial")
         return rec
 
-    # -- the stepping loops ----------------------------------------------------------------
+    # -- the stepping loop -----------------------------------------------------------------
     # Row j of the record buffer holds sample j: X, Xdot, F (plant outputs, also the
     # controller's inputs), T, z, m (controller outputs; T is also the plant's input) and
     # Xddot, in the order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and
@@ -329,83 +389,81 @@ class CoSimulation:
         cached = getattr(self, "_buffer_cache", None)
         if cached is None or cached[0].shape[0] != n:
             buf = np.zeros((n, _WIDTH))
-            base, stride = buf.ctypes.data, buf.strides[0]
-            rows = tuple([c_void_p(base + j * stride + offset) for j in range(n)]
-                         for offset in (0, _T, _XDDOT))
-            cached = self._buffer_cache = (buf, rows)
+            cached = self._buffer_cache = (buf, {})
         return cached
 
-    def _refs(self):
-        c, p = self.controller, self.plant
-        if not hasattr(self, "_ref_cache"):
-            self._ref_cache = (p.references(_vec("X") + _vec("Xdot") + _vec("F")),
-                               c.references(_vec("X") + _vec("Xdot") + _vec("F")),
-                               c.references(_vec("T") + _vec("z") + _vec("m")),
-                               p.references(_vec("T")), p.references(_vec("Xddot")))
-        return self._ref_cache
+    def _rows(self, n: int, column: int, sample: int = 0) -> list:
+        """Pointers to column ``column`` of every row (``sample = -1``: of the row before;
+        before the first row, to three zeros)."""
+        buf, rows = self._buffer(n)
+        key = (column, sample)
+        if key not in rows:
+            base, stride = buf.ctypes.data + column * 8, buf.strides[0]
+            at = [c_void_p(base + j * stride) for j in range(n)]
+            if sample == -1:
+                self._zeros = (c_double * 3)()
+                at = [c_void_p(addressof(self._zeros))] + at[:-1]
+            rows[key] = at
+        return rows[key]
 
-    def _loop(self, n, h, rows, buf, noise):
-        """Step ``n`` samples in the master's ordering, recording into ``buf`` in place."""
-        c, p = self.controller, self.plant
-        (p_out, n9), (c_in, _), (c_out, _), (p_in, n3), (p_acc, _) = self._refs()
-        cc, pc = c.component_p, p.component_p
-        c_get, c_set, c_step = c._get_real_p, c._set_real_p, c._do_step_p
-        p_get, p_set, p_step = p._get_real_p, p._set_real_p, p._do_step_p
-        at_x, at_t, at_xddot = rows
-        jacobi = self.algorithm == "jacobi"
-        noisy = noise.active
-        measured = (c_double * 9)()          # the controller's noisy inputs
-        previous_torque = (c_double * 3)()   # Jacobi: T_{j-1}, zero before the first sample
-        for j in range(n):
-            t = j * h
-            row = at_x[j]
-            status = p_get(pc, p_out, n9, row)
-            if status > 1:
-                p.fail("fmi2GetReal", status)
-            if noisy:
+    def _calls(self, n: int, h: float, noise: MeasurementNoise) -> tuple:
+        """The algorithm's calls made ready for :meth:`_step`: per call ``(doStep?, function,
+        component, value references, count, per-sample pointers, fmu, name)``."""
+        buf, _ = self._buffer(n)
+        fmus = {"controller": self.controller, "plant": self.plant}
+        measured = None
+        if noise.active:
+            measured = (c_double * 9)()
+            measured_at = [measured] * n
+
+            def measure(_component, _references, _count, j):
                 y = buf[j, :9].tolist()
                 mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
                 measured[:] = mx + mxd + mf
-                row = measured
-            status = c_set(cc, c_in, n9, row)
-            if status > 1:
-                c.fail("fmi2SetReal", status)
-            torque = at_t[j]
-            if jacobi:
-                # both FMUs step on the values exchanged at t_j: the plant gets T_{j-1}
-                status = p_set(pc, p_in, n3, previous_torque)
-                if status > 1:
-                    p.fail("fmi2SetReal", status)
-                status = p_get(pc, p_acc, n3, at_xddot[j])
-                if status > 1:
-                    p.fail("fmi2GetReal", status)
-                status = c_step(cc, t, h, 1)
-                if status > 1:
-                    c.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = p_step(pc, t, h, 1)
-                if status > 1:
-                    p.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = c_get(cc, c_out, n9, torque)
-                if status > 1:
-                    c.fail("fmi2GetReal", status)
-                previous_torque = torque
+                return 0
+
+        calls = []
+        for call in ORDERINGS[self.algorithm]:
+            if call.action == "measure":
+                if measured is not None:
+                    calls.append((False, measure, None, None, None, range(n), None, "measure"))
+                continue
+            fmu = fmus[call.fmu]
+            if call.action == "step":
+                calls.append((True, fmu._do_step_p, fmu.component_p, None, None, None, fmu,
+                              "fmi2DoStep"))
+                continue
+            vr, count = self._references(call)
+            if call.measured and measured is not None:
+                at = measured_at
             else:
-                # Gauss-Seidel: the controller's T_j reaches the plant before it steps
-                status = c_step(cc, t, h, 1)
+                at = self._rows(n, _COLUMNS[call.signals[0]], call.sample)
+            function = fmu._get_real_p if call.action == "get" else fmu._set_real_p
+            calls.append((False, function, fmu.component_p, vr, count, at, fmu,
+                          "fmi2GetReal" if call.action == "get" else "fmi2SetReal"))
+        return tuple(calls)
+
+    def _references(self, call: Call):
+        """``(value-reference array, count)`` of a call's signals (made once)."""
+        cache = self.__dict__.setdefault("_reference_cache", {})
+        key = (call.fmu, call.signals)
+        if key not in cache:
+            fmu = self.controller if call.fmu == "controller" else self.plant
+            cache[key] = fmu.references([f"{s}[{i}]" for s in call.signals for i in (1, 2, 3)])
+        return cache[key]
+
+    @staticmethod
+    def _step(n: int, h: float, calls: tuple) -> None:
+        """Step ``n`` samples, each through ``calls`` (:meth:`_calls`), every status checked."""
+        for j in range(n):
+            t = j * h
+            for step, function, component, vr, count, at, fmu, name in calls:
+                if step:
+                    status = function(component, t, h, 1)
+                else:
+                    status = function(component, vr, count, at[j])
                 if status > 1:
-                    c.fail(f"fmi2DoStep(t={t:.6g})", status)
-                status = c_get(cc, c_out, n9, torque)
-                if status > 1:
-                    c.fail("fmi2GetReal", status)
-                status = p_set(pc, p_in, n3, torque)
-                if status > 1:
-                    p.fail("fmi2SetReal", status)
-                status = p_get(pc, p_acc, n3, at_xddot[j])
-                if status > 1:
-                    p.fail("fmi2GetReal", status)
-                status = p_step(pc, t, h, 1)
-                if status > 1:
-                    p.fail(f"fmi2DoStep(t={t:.6g})", status)
+                    fmu.fail(f"{name}(t={t:.6g})" if step else name, status)
 
     def close(self):
         self.controller.close()
