@@ -1,5 +1,14 @@
 """Repeated trials of a scenario: the Python API behind ``lic run``.
 
+A learning run is a sequence of named steps (:class:`LearningRun`): **prepare** (the memory
+file checked and locked, the results folder started, the progress bar), then for every
+trial **run a trial** on the engine (:mod:`lic.engines`; the controller **commits** the
+trial's update (14) to its memory at the trial's last sample) and **record** it (the
+metrics of :mod:`lic.metrics`, the results folder, the caller's callback), and **finish**
+(the memory file released, the folder consolidated and plotted). :func:`run_scenario` runs
+them in that order with the options of one :class:`RunOptions`; :func:`resume_run` goes on
+with a killed run.
+
 >>> from lic.scenario import default_scenario
 >>> from lic.experiment import run_scenario
 >>> result = run_scenario(default_scenario(), trials=3)          # doctest: +SKIP
@@ -7,18 +16,21 @@
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields, replace
 import os
 from pathlib import Path
 import time
+from typing import Callable, Sequence
 
 import numpy as np
 
-from .build import build_fmus
+from .engines import ENGINES as _ENGINE_CLASSES
+from .engines import FmuEngine, InProcessEngine, TrialStopped
 from .metrics import reference_on_grid, trial_metrics
 from .scenario import Scenario, scenario_from_dict
 
-ENGINES = ("fmu", "in-process")
+ENGINES = tuple(_ENGINE_CLASSES)
+"""The engine names: ``("fmu", "in-process")``."""
 
 
 @dataclass
@@ -56,18 +68,12 @@ class ExperimentResult:
         return np.array([m["rms_impedance_error"] for m in self.metrics])
 
 
-def run_scenario(scenario: Scenario, *, trials: int | None = None, engine: str = "fmu",
-                 build_dir: str | os.PathLike = "build", out_dir: str | os.PathLike | None = None,
-                 progress: bool = False, keep_records: bool = True, learning_schedule=None,
-                 memory_file: str = "", controller_name: str | None = None,
-                 on_trial=None, fresh: bool = False, first_trial: int = 0,
-                 resume: bool = False, overwrite: bool = True) -> ExperimentResult:
-    """Run a scenario's repeated trials.
+@dataclass(frozen=True)
+class RunOptions:
+    """How a scenario's trials are run (:func:`run_scenario`).
 
-    Parameters
+    Attributes
     ----------
-    scenario : Scenario
-        What to run (:func:`lic.scenario.load_scenario`).
     trials : int, optional
         Number of trials (default: ``scenario.trials``).
     engine : {"fmu", "in-process"}
@@ -76,7 +82,7 @@ def run_scenario(scenario: Scenario, *, trials: int | None = None, engine: str =
     build_dir : path
         Where the FMUs are built (rebuilt only when their sources changed).
     out_dir : path, optional
-        Write the results folder there (:class:`lic.results.ResultsWriter`).
+        Write the results folder there (:class:`lic.results.ResultsWriter`) and plot it.
     progress : bool
         Show a progress bar over trials.
     keep_records : bool
@@ -99,115 +105,185 @@ def run_scenario(scenario: Scenario, *, trials: int | None = None, engine: str =
         Go on with the run in ``out_dir`` (see :func:`resume_run`).
     overwrite : bool
         Replace a run already in ``out_dir`` (``False``: refuse with ``ResultsError``).
+    """
+
+    trials: int | None = None
+    engine: str = "fmu"
+    build_dir: str | os.PathLike = "build"
+    out_dir: str | os.PathLike | None = None
+    progress: bool = False
+    keep_records: bool = True
+    learning_schedule: Sequence[bool] | None = None
+    memory_file: str = ""
+    controller_name: str | None = None
+    on_trial: Callable | None = None
+    fresh: bool = False
+    first_trial: int = 0
+    resume: bool = False
+    overwrite: bool = True
+
+
+_OPTION_NAMES = frozenset(f.name for f in fields(RunOptions))
+
+
+class LearningRun:
+    """One learning run of ``scenario``, step by step (see the module docstring).
+
+    ``prepare()``, then ``run_trial(k)`` and ``record(...)`` for every ``k`` in
+    :attr:`trial_indices` until a trial is stopped, then ``close()`` (always) and
+    ``finish()``; :func:`run_scenario` does exactly that.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    options : RunOptions
+    """
+
+    def __init__(self, scenario: Scenario, options: RunOptions):
+        if options.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {options.engine!r}")
+        self.scenario, self.options = scenario, options
+        self.trials = scenario.trials if options.trials is None else int(options.trials)
+        self.heights = scenario.with_overrides({"trial": {"trials": self.trials}}).contact_heights()
+        self.reference = reference_on_grid(scenario)
+        self.name = options.controller_name or f"controller-{os.getpid()}-{time.monotonic_ns()}"
+        if options.engine == FmuEngine.name:
+            self.engine = FmuEngine(scenario, self.name, options.memory_file, options.build_dir)
+        else:
+            self.engine = InProcessEngine(scenario, self.name, options.memory_file)
+        self.store = self.engine.store
+        self.writer = self.bar = self.profile = None
+        self.records, self.metrics = [], []
+        self.failure = None
+        self.start = time.perf_counter()
+
+    @property
+    def trial_indices(self) -> range:
+        """The trials this run steps: ``first_trial .. trials - 1``."""
+        return range(self.options.first_trial, self.trials)
+
+    def learning_of(self, k: int) -> bool:
+        """Whether trial ``k`` learns (the schedule, else the scenario's setting)."""
+        schedule = self.options.learning_schedule
+        return self.scenario.learning if schedule is None else bool(schedule[k])
+
+    # -- prepare ------------------------------------------------------------------------
+    def prepare(self) -> None:
+        """The memory file checked and locked, the results folder started, the progress bar.
+
+        The memory file is read here, so that a bad file is refused with a plain
+        ``MemoryFileError`` before any FMU starts; the FMU instance finds this profile by name.
+        """
+        o, scenario = self.options, self.scenario
+        if o.fresh:
+            self.store.start_fresh(self.name, o.memory_file)
+        self.profile = self.store.load(self.name, scenario.grid, scenario.target.n,
+                                       scenario.gains, o.memory_file)
+        if o.out_dir is not None:
+            from .results import ResultsWriter
+            self.writer = ResultsWriter(o.out_dir, scenario, o.engine, memory_file=o.memory_file,
+                                        memory_trials_at_start=self.profile.trials - o.first_trial,
+                                        planned_trials=self.trials, resume=o.resume,
+                                        keep_trials=o.first_trial, overwrite=o.overwrite)
+            if o.resume:
+                self.metrics.extend(self.writer.summary["trials"])
+        if o.progress:
+            from tqdm import tqdm
+            self.bar = tqdm(total=self.trials, initial=o.first_trial, unit="trial",
+                            desc=scenario.name, leave=False)
+
+    # -- run a trial (the controller commits it at its last sample) ---------------------
+    def run_trial(self, k: int):
+        """Trial ``k`` on the engine: ``(record, saturated samples)``, or ``None`` when it
+        was stopped (then :attr:`failure` says why and nothing of it is committed)."""
+        try:
+            return self.engine.run_trial(k, self.heights[k], self.learning_of(k))
+        except TrialStopped as stop:
+            self.failure = stop.failure(k)
+            return None
+
+    def committed(self):
+        """The profile the memory holds now (the last committed trial's)."""
+        return self.store.peek(self.name) or self.profile
+
+    # -- record -------------------------------------------------------------------------
+    def record(self, rec, saturated: int) -> dict:
+        """The trial's metrics, kept, written to the results folder, passed to ``on_trial``."""
+        o = self.options
+        m = trial_metrics(self.scenario, rec, self.reference)
+        m["saturated_samples"] = int(saturated)
+        self.metrics.append(m)
+        if o.keep_records:
+            self.records.append(rec)
+        if self.writer is not None:
+            committed = self.store.peek(self.name)
+            self.writer.add_trial(rec, m, committed.trials if committed is not None else None)
+        if o.on_trial is not None:
+            o.on_trial(rec, m)
+        if self.bar is not None:
+            self.bar.update(1)
+            self.bar.set_postfix(rms_w_z=f"{m['rms_impedance_error'][0]:.3g}")
+        return m
+
+    # -- finish -------------------------------------------------------------------------
+    def close(self) -> None:
+        """The progress bar closed and the memory file's lock released (also on errors)."""
+        if self.bar is not None:
+            self.bar.close()
+        self.engine.release()
+
+    def finish(self, committed) -> ExperimentResult:
+        """The result; the results folder marked aborted (if a trial was stopped),
+        consolidated and plotted."""
+        result = ExperimentResult(self.scenario, self.records, self.metrics,
+                                  committed.feedforward.copy(), self.options.engine,
+                                  time.perf_counter() - self.start, failure=self.failure)
+        result.extra["committed_trials"] = committed.trials
+        if self.writer is not None:
+            if self.failure is not None:
+                self.writer.abort(self.failure["trial"], self.failure["reason"],
+                                  self.failure["kind"])
+            result.out_dir = self.writer.finish(result)
+            if self.writer.summary["trials"]:
+                from .plots import plot_results
+                plot_results(result.out_dir)
+        return result
+
+
+def run_scenario(scenario: Scenario, options: RunOptions | None = None,
+                 **overrides) -> ExperimentResult:
+    """Run a scenario's repeated trials.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        What to run (:func:`lic.scenario.load_scenario`).
+    options : RunOptions, optional
+        How (default: ``RunOptions()``).
+    **overrides
+        Fields of :class:`RunOptions` by name (``trials=3, engine="in-process"``), applied
+        over ``options``.
 
     A trial stopped by a bad signal or by the divergence bound is not committed: the run
     stops there and ``result.failure`` says why (``summary.json``: ``status = "aborted"``).
     """
-    from lic_controller.controller import DivergenceError, SignalError
-    from lic_controller.memory import MemoryStore, default_store
-
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    trials = scenario.trials if trials is None else int(trials)
-    heights = scenario.with_overrides({"trial": {"trials": trials}}).contact_heights()
-    reference = reference_on_grid(scenario)
-    name = controller_name or f"controller-{os.getpid()}-{time.monotonic_ns()}"
-    store = default_store if engine == "fmu" else MemoryStore()
-    writer = bar = None
-    records, metrics = [], []
-    failure = None
-    start = time.perf_counter()
-
-    def learning_of(k):
-        return scenario.learning if learning_schedule is None else bool(learning_schedule[k])
-
+    unknown = sorted(set(overrides) - _OPTION_NAMES)
+    if unknown:
+        raise TypeError(f"run_scenario() got an unexpected keyword argument {unknown[0]!r}")
+    options = replace(options or RunOptions(), **overrides)
+    run = LearningRun(scenario, options)
     try:
-        if fresh:
-            store.start_fresh(name, memory_file)
-        # check (and lock) the memory file here, so that a bad file is refused with a plain
-        # MemoryFileError before any FMU starts; the FMU instance finds this profile by name
-        profile = store.load(name, scenario.grid, scenario.target.n, scenario.gains, memory_file)
-        if out_dir is not None:
-            from .results import ResultsWriter
-            writer = ResultsWriter(out_dir, scenario, engine, memory_file=memory_file,
-                                   memory_trials_at_start=profile.trials - first_trial,
-                                   planned_trials=trials, resume=resume, keep_trials=first_trial,
-                                   overwrite=overwrite)
-            if resume:
-                metrics.extend(writer.summary["trials"])
-        if progress:
-            from tqdm import tqdm
-            bar = tqdm(total=trials, initial=first_trial, unit="trial", desc=scenario.name,
-                       leave=False)
-
-        def finish(rec, saturated):
-            m = trial_metrics(scenario, rec, reference)
-            m["saturated_samples"] = int(saturated)
-            metrics.append(m)
-            if keep_records:
-                records.append(rec)
-            if writer is not None:
-                committed = store.peek(name)
-                writer.add_trial(rec, m, committed.trials if committed is not None else None)
-            if on_trial is not None:
-                on_trial(rec, m)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(rms_w_z=f"{m['rms_impedance_error'][0]:.3g}")
-
-        def failed(k, exc):
-            text = str(exc)
-            kind = "diverged" if isinstance(exc, DivergenceError) or "diverged at sample" in text \
-                else "fault"
-            return {"trial": int(k), "kind": kind, "reason": text}
-
-        if engine == "fmu":
-            from .master import CoSimulation, CoSimulationError
-            paths = build_fmus(build_dir)
-            with CoSimulation(paths["controller"], paths["plant"], controller_name=name,
-                              algorithm=scenario.master, memory_file=memory_file) as cosim:
-                # the controller's error messages (bad signal, divergence) reach the logger
-                cosim.controller.slave.setDebugLogging(True, [])
-                for k in range(first_trial, trials):
-                    try:
-                        rec = cosim.run_trial(scenario, k, heights[k], learning=learning_of(k))
-                    except CoSimulationError as exc:
-                        failure = failed(k, exc)
-                        break
-                    finish(rec, cosim.controller.get_integer("saturated_samples"))
-                    del cosim.logger.messages[:-20]
-        else:
-            from .reference_run import make_controller, run_trial_in_process
-            controller = None
-            for k in range(first_trial, trials):
-                if controller is None:
-                    controller = make_controller(scenario, store=store, key=name,
-                                                 memory_file=memory_file, learning=learning_of(k))
-                else:
-                    controller.learning = learning_of(k)
-                    controller.next_trial()
-                try:
-                    rec = run_trial_in_process(scenario, controller, k, heights[k])
-                except SignalError as exc:
-                    failure = failed(k, exc)
+        run.prepare()
+        with run.engine:
+            for k in run.trial_indices:
+                trial = run.run_trial(k)
+                if trial is None:
                     break
-                finish(rec, controller.saturated_samples)
-        committed = store.peek(name) or profile
+                run.record(*trial)
+        committed = run.committed()
     finally:
-        if bar is not None:
-            bar.close()
-        if engine == "fmu":
-            store.forget(name)      # the instance is gone; release the memory file's lock
-        else:
-            store.release(name)
-    result = ExperimentResult(scenario, records, metrics, committed.feedforward.copy(), engine,
-                              time.perf_counter() - start, failure=failure)
-    result.extra["committed_trials"] = committed.trials
-    if writer is not None:
-        if failure is not None:
-            writer.abort(failure["trial"], failure["reason"], failure["kind"])
-        result.out_dir = writer.finish(result)
-    return result
+        run.close()
+    return run.finish(committed)
 
 
 def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: bool = False,

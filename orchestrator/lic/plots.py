@@ -1,4 +1,14 @@
-"""Plots of a results folder, like the paper's Figs. 5-11."""
+"""Plots of a results folder, like the paper's Figs. 5-11.
+
+They read the folder only through :mod:`lic.results.reader`, so they draw a finished run,
+a running one or one from another machine alike; nothing here writes results.
+
+* ``impedance_error.png`` -- the impedance error ``w`` (36) of the first and last trial
+  (Figs. 5-7);
+* ``trajectory_error.png`` -- ``X_d - X`` of the first and last trial (Figs. 8-10);
+* ``contact_force.png`` -- the contact force ``f1`` (Fig. 11);
+* ``rms_impedance_error.png`` -- the RMS of (36) per trial.
+"""
 from __future__ import annotations
 
 from pathlib import Path
@@ -9,14 +19,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .results import read_summary, read_trial  # noqa: E402
+from .metrics import reference_on_grid  # noqa: E402
+from .results.reader import read_scenario, read_summary, read_trial, recorded_trials  # noqa: E402
 
 JOINTS = ("joint one (z1) [N]", "joint two (θ2) [N m]", "joint three (θ3) [N m]")
 ERROR_UNITS = ("z1 [m]", "θ2 [rad]", "θ3 [rad]")
 
 
 def _first_last(out_dir, summary):
-    trials = [t["trial"] for t in summary["trials"]]
+    trials = recorded_trials(summary)
     return read_trial(out_dir, trials[0]), read_trial(out_dir, trials[-1]), trials[0], trials[-1]
 
 
@@ -45,10 +56,7 @@ def plot_results(out_dir) -> list[Path]:
 
     overlay(lambda d: d["w"], JOINTS, "Impedance error (36), first and last trial (Figs. 5-7)",
             "impedance_error.png")
-    scenario = summary["scenario"]
-    from lic.scenario import scenario_from_dict
-    from lic.metrics import reference_on_grid
-    xd = reference_on_grid(scenario_from_dict(scenario))[0]
+    xd = reference_on_grid(read_scenario(summary))[0]
     overlay(lambda d: xd - d["X"], ERROR_UNITS,
             "Reference trajectory error X_d - X, first and last trial (Figs. 8-10)",
             "trajectory_error.png")
@@ -59,7 +67,7 @@ def plot_results(out_dir) -> list[Path]:
     paths.append(_finish(fig, ax, out_dir / "contact_force.png", "time [s]", "contact force f1 [N]",
                          "Contact force (Fig. 11)"))
 
-    trials = [t["trial"] for t in summary["trials"]]
+    trials = recorded_trials(summary)
     rms = np.array([t["rms_impedance_error"] for t in summary["trials"]])
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, label in enumerate(("z1 [N]", "θ2 [N m]", "θ3 [N m]")):
