@@ -1,0 +1,215 @@
+"""The whole analysis of a scenario and its presentation: JSON document, table, plot.
+
+:func:`analyze` runs checks 1-6 for every joint and mode (:func:`analyze_joint`), the
+coupled θ2-θ3 loop and, on request, the time-varying model, and returns one JSON-ready
+document (``lic analyze --json``); :func:`format_table` is the human table,
+:func:`plot_loop_gain` the plot of ``|1 + βk1 e^{jωhL} P|`` against frequency, and
+:func:`strip_responses` drops the frequency-response arrays kept for that plot.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..scenario import Scenario
+from .convergence import coupled_learning, learning_convergence, time_varying_learning
+from .frequency import feedback_stability, loop_gain_response
+from .impedance import (estimate_bounds, impedance_error_map, sufficient_condition,
+                        target_impedance)
+from .linearize import (CONTACT_JOINT, COUPLED_JOINTS, JOINTS, Mode, analysis_modes,
+                        coupled_linearization, joint_linearization, linearization_time)
+from .passivity import compensator_passivity
+from .systems import closed_loop
+from .verdict import VERDICTS
+
+
+def analyze_joint(scenario: Scenario, joint: int, mode: Mode, trials: int = 10,
+                  at_time: float | None = None, coulomb: str = "ignore",
+                  with_response: bool = False) -> dict:
+    """Checks 1-5 for one joint in one mode (see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``linearization``, ``compensator``, ``impedance_error_map``, ``target_impedance``,
+        ``feedback`` and the learning entries of :func:`learning_convergence` at top level
+        (``spectral_radius``, ``lifted_norm``, ``monotonic_bound``, ``peak_frequency_hz``,
+        ``closed_loop_stable``, ``verdict``, ...). With ``with_response`` the frequency
+        response of ``|1 + βk1 e^{jωhL}P|`` is kept under ``_loop_gain`` (arrays, not JSON).
+    """
+    lin = joint_linearization(scenario, mode, joint, at_time, coulomb)
+    loops = closed_loop(scenario, lin, joint)
+    loops["lin"] = lin
+    fb = feedback_stability(loops)
+    freq = loop_gain_response(loops, float(scenario.gains.learning_gain[joint]),
+                              scenario.gains.lead, scenario.grid.step_size)
+    learn = learning_convergence(scenario, joint, loops, trials, freq)
+    entry = {"joint": JOINTS[joint], "mode": mode.name, "environment_stiffness": mode.stiffness
+             if joint == CONTACT_JOINT else 0.0,
+             **learn, "closed_loop_stable": fb["closed_loop_stable"], "feedback": fb,
+             "compensator": compensator_passivity(scenario, joint, mode),
+             "impedance_error_map": impedance_error_map(scenario, joint),
+             "target_impedance": target_impedance(scenario, joint, mode),
+             "linearization": lin}
+    if not fb["closed_loop_stable"]:
+        entry["verdict"] = VERDICTS[2]
+        entry["suggestion"] = "the feedback loop is unstable without learning: raise k1 or a"
+    if with_response:
+        entry["_loop_gain"] = freq
+    return entry
+
+
+def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
+            coulomb: str = "ignore", bounds: dict | None = None,
+            with_response: bool = False, time_varying: bool = False, stride: int = 1) -> dict:
+    """All checks for every joint and mode of ``scenario``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    stiffnesses : sequence of float
+        Further environment stiffnesses ``K_s`` [N/m] to analyse in contact.
+    trials : int
+        ``K`` for the transient growth ``max_{k<=K} ||G^k||``.
+    at_time : float, optional
+        Linearisation instant on the reference [s] (default the middle of the trial).
+    coulomb : {"ignore", "slope"}
+        Treatment of the smooth Coulomb friction.
+    bounds : dict, optional
+        Bounds for (23) (any of :data:`BOUND_NAMES`); missing ones are estimated.
+    with_response : bool
+        Keep the loop-gain frequency responses (for :func:`plot_loop_gain`).
+    time_varying : bool
+        Also the lifted model linearised along the reference (:func:`time_varying_learning`;
+        seconds per mode for the paper's 3600 samples).
+    stride : int
+        With ``time_varying``: linearise every ``stride``-th sample (>= 1).
+
+    Returns
+    -------
+    dict
+        A JSON-ready document (unless ``with_response``): ``scenario``, ``settings``,
+        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), ``coupled`` -> mode
+        -> the θ2-θ3 loop (:func:`coupled_learning`), ``time_varying`` -> mode -> group ->
+        entry (only with ``time_varying``), and ``sufficient_condition`` -> joint -> mode.
+    """
+    modes = analysis_modes(scenario, stiffnesses)
+    joints: dict = {name: {} for name in JOINTS}
+    suff: dict = {name: {} for name in JOINTS}
+    cache: dict = {}
+    for mode in modes:
+        est = estimate_bounds(scenario, mode, coulomb)
+        use = {**est, **(bounds or {})}
+        for j, name in enumerate(JOINTS):
+            lin = joint_linearization(scenario, mode, j, at_time, coulomb)
+            key = (j, tuple(round(v, 12) for v in lin.values()))
+            if key not in cache:
+                cache[key] = analyze_joint(scenario, j, mode, trials, at_time, coulomb, with_response)
+            entry = dict(cache[key])
+            entry["mode"] = mode.name
+            joints[name][mode.name] = entry
+            suff[name][mode.name] = sufficient_condition(scenario, j, mode, use)
+    coupled: dict = {}
+    for mode in modes:   # the plane acts on z only: the θ2-θ3 loop repeats unless it changes
+        lin = coupled_linearization(scenario, mode, COUPLED_JOINTS, at_time, coulomb)
+        key = ("coupled", np.round(np.concatenate([lin["A"].ravel(), lin["B"].ravel()]), 12).tobytes())
+        if key not in cache:
+            cache[key] = coupled_learning(scenario, mode, COUPLED_JOINTS, trials, at_time, coulomb)
+        coupled[mode.name] = dict(cache[key])
+    report_tv = None
+    if time_varying:
+        report_tv = {m.name: time_varying_learning(scenario, m, trials, coulomb, stride)
+                     for m in modes}
+    out = {"scenario": scenario.name,
+            "settings": {"step_size": scenario.grid.step_size, "samples": scenario.grid.samples,
+                         "lead": scenario.gains.lead, "master": scenario.master,
+                         "trials_analyzed": int(trials), "coulomb_friction": coulomb,
+                         "linearized_at_s": linearization_time(scenario, at_time),
+                         "modes": {m.name: m.stiffness for m in modes},
+                         "time_varying": bool(time_varying), "stride": int(stride)},
+           "joints": joints, "coupled": coupled, "sufficient_condition": suff}
+    if report_tv is not None:
+        out["time_varying"] = report_tv
+    return out
+
+
+def strip_responses(report: dict) -> dict:
+    """A copy of ``report`` without the ``_loop_gain`` arrays (JSON-ready)."""
+    out = dict(report)
+    out["joints"] = {j: {m: {k: v for k, v in e.items() if k != "_loop_gain"}
+                         for m, e in modes.items()} for j, modes in report["joints"].items()}
+    return out
+
+
+def format_table(report: dict) -> str:
+    """The compact human table: one row per joint and mode, then the coupled θ2-θ3 loop
+    (time-invariant, MIMO) and, if computed, the time-varying model (mode ``… LTV``)."""
+    w = 13
+    head = (f"{'joint':<{w}} {'mode':<19} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
+            f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")
+    rows = [head, "-" * len(head)]
+
+    def num(v, fmt):
+        return "-" if v is None else format(v, fmt)
+
+    for joint, modes in report["joints"].items():
+        for mode, e in modes.items():
+            pm = e["feedback"]["phase_margin_deg"]
+            sc = report["sufficient_condition"][joint][mode]
+            growth = e["transient_growth"]
+            rows.append(
+                f"{joint:<{w}} {mode:<19} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
+                f"{num(pm, '.0f'):>6} "
+                f"{e['target_impedance']['damping_ratio']:>6.2f} {e['spectral_radius']:>8.5f} "
+                f"{e['lifted_norm']:>7.4f} {e['monotonic_bound']:>7.4f} "
+                f"{e['peak_frequency_hz']:>8.3g} {growth:>10.3g} "
+                f"{'yes' if sc['satisfied'] else 'no':<12} {e['verdict']}")
+            if e.get("suggestion"):
+                rows.append(f"{'':<{w + 20}}-> {e['suggestion']}")
+    coupled = [("theta2+theta3", mode, e, e["closed_loop_stable"])
+               for mode, e in report.get("coupled", {}).items()]
+    varying = [(group, f"{mode} LTV", e, None)
+               for mode, groups in report.get("time_varying", {}).items()
+               for group, e in groups.items()]
+    for group, mode, e, stable in coupled + varying:
+        rows.append(
+            f"{group:<{w}} {mode:<19} {'-' if stable is None else ('ok' if stable else 'NO'):<3} "
+            f"{'-':>6} {'-':>6} {e['spectral_radius']:>8.5f} {e['lifted_norm']:>7.4f} "
+            f"{num(e['monotonic_bound'], '.4f'):>7} {num(e['peak_frequency_hz'], '.3g'):>8} "
+            f"{e['transient_growth']:>10.3g} {'-':<12} {e['verdict']}")
+        if e.get("suggestion"):
+            rows.append(f"{'':<{w + 20}}-> {e['suggestion']}")
+    s = report["settings"]
+    rows.append(f"h = {s['step_size']:.6g} s, N = {s['samples']}, lead = {s['lead']}, "
+                f"master = {s['master']}, K = {s['trials_analyzed']} trials, Coulomb friction "
+                f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s"
+                + (f"; LTV: along the reference, every {s['stride']} sample(s)"
+                   if s.get("time_varying") else ""))
+    return "\n".join(rows)
+
+
+def plot_loop_gain(report: dict, path: str) -> str:
+    """Plot ``|1 + βk1 e^{jωhL} P(e^{jωh})|`` per joint and mode against frequency, with 1.
+
+    ``report`` must come from :func:`analyze` with ``with_response=True``. Writes ``path``
+    (any format matplotlib knows from the suffix) and returns it.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(report["joints"]), figsize=(13, 4), sharey=True)
+    for ax, (joint, modes) in zip(np.atleast_1d(axes), report["joints"].items()):
+        for mode, e in modes.items():
+            g = e["_loop_gain"]
+            ax.semilogx(g["frequency_hz"], g["magnitude"], label=f"{mode} (sup {g['bound']:.3f})")
+        ax.axhline(1.0, color="k", lw=0.8, ls="--", label="1 (monotonic limit)")
+        ax.set_title(joint)
+        ax.set_xlabel("frequency [Hz]")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    np.atleast_1d(axes)[0].set_ylabel(r"$|1 + \beta k_1 e^{j\omega hL} P(e^{j\omega h})|$")
+    fig.suptitle(f"learning loop gain, scenario {report['scenario']}")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
