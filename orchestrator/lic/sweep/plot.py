@@ -1,0 +1,112 @@
+"""The plot of a sweep, ``sweep.png``: the final RMS impedance error (36) against the
+varied parameters (lines for one, heat maps for a grid of two, per run otherwise)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from .outcome import JOINT_NAMES
+
+PLOT_FILE = "sweep.png"
+
+
+def plot_sweep(table, parameters, path) -> Path | None:
+    """Final RMS impedance error against the varied parameters.
+
+    One varied parameter: lines (one per joint) over its values; two on a grid: a heat map
+    per joint; otherwise (more parameters, or random samples): the final error per run.
+    Failed runs are marked with a cross. Returns ``path``, or ``None`` for an empty table.
+    """
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+
+    if table is None or not len(table):
+        return None
+    path = Path(path)
+    labels = ("z1 [N]", "θ2 [N m]", "θ3 [N m]")
+    final = np.column_stack([table[f"rms_last_{j}"].to_numpy(dtype=float) for j in JOINT_NAMES])
+    ok = (table["status"] == "ok").to_numpy()
+    params = [p for p in parameters if p in table.columns]
+    numeric = [p for p in params if _numeric(table[p])]
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
+    fig.subplots_adjust(left=0.06, right=0.95, bottom=0.16, top=0.84, wspace=0.42)
+    if len(params) == 1:
+        key = params[0]
+        x = table[key].to_numpy(dtype=float) if key in numeric else np.arange(len(table))
+        order = np.argsort(x, kind="stable")
+        for j, ax in enumerate(axes):
+            ax.plot(x[order][ok[order]], final[order, j][ok[order]], "o-", label="ok")
+            _mark_failed(ax, x[~ok], final[~ok, j])
+            ax.set_xlabel(key)
+            if key not in numeric:
+                ax.set_xticks(x, table[key].astype(str), rotation=30)
+            _log_y(ax, final[ok, j])
+    elif len(params) == 2 and set(params) <= set(numeric) and _is_grid(table, params):
+        px, py = params
+        xs, ys = np.unique(table[px].to_numpy(float)), np.unique(table[py].to_numpy(float))
+        for j, ax in enumerate(axes):
+            grid = np.full((len(ys), len(xs)), np.nan)
+            for xv, yv, v, good in zip(table[px], table[py], final[:, j], ok):
+                grid[np.searchsorted(ys, yv), np.searchsorted(xs, xv)] = v if good else np.nan
+            finite = grid[np.isfinite(grid) & (grid > 0)]
+            norm = LogNorm(finite.min(), finite.max()) \
+                if finite.size and finite.max() > 10 * finite.min() else None
+            im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
+            for (iy, ix), v in np.ndenumerate(grid):
+                failed_cell = not np.isfinite(v)
+                ax.text(ix, iy, "×" if failed_cell else f"{v:.3g}", ha="center", va="center",
+                        color="red" if failed_cell else "w", fontsize=14 if failed_cell else 8)
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
+            ax.set_xlabel(px)
+            ax.set_ylabel(py)
+            if norm is None and finite.size and finite.max() - finite.min() < 1e-6 * finite.max():
+                im.set_clim(finite.min() * (1 - 1e-3), finite.max() * (1 + 1e-3))  # all alike
+            fig.colorbar(im, ax=ax, format=None if norm is not None else "%.4g")
+    else:
+        x = table["index"].to_numpy(dtype=float)
+        for j, ax in enumerate(axes):
+            ax.plot(x[ok], final[ok, j], "o", label="ok")
+            _mark_failed(ax, x[~ok], final[~ok, j])
+            ax.set_xlabel("run index (see the table for its parameters)")
+            _log_y(ax, final[ok, j])
+    for j, ax in enumerate(axes):
+        ax.set_title(f"final RMS impedance error, {labels[j]}")
+        if len(params) != 2 or not ax.images:
+            ax.set_ylabel(f"RMS w, last trial {labels[j]}")
+            ax.grid(True, alpha=0.3)
+    failed = int((~ok).sum())
+    fig.suptitle(f"{len(table)} runs, {failed} failed (×)" if failed else f"{len(table)} runs")
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _numeric(column) -> bool:
+    import pandas as pd
+    return pd.api.types.is_numeric_dtype(column) and not pd.api.types.is_bool_dtype(column)
+
+
+def _is_grid(table, params) -> bool:
+    pairs = set(zip(table[params[0]], table[params[1]]))
+    return len(pairs) == len(table) and \
+        len(set(table[params[0]])) * len(set(table[params[1]])) <= 2 * len(table)
+
+
+def _mark_failed(ax, x, y):
+    if len(x):
+        y = np.where(np.isfinite(y), y, np.nan)
+        base = ax.get_ylim()[0] if ax.lines else 1.0
+        ax.plot(x, np.where(np.isnan(y), base, y), "rx", markersize=10, label="failed")
+        ax.legend(fontsize=8)
+
+
+def _log_y(ax, values):
+    ax.ticklabel_format(axis="y", useOffset=False)
+    values = np.asarray(values, dtype=float)
+    values = values[np.isfinite(values) & (values > 0)]
+    if values.size and values.max() / values.min() > 20:
+        ax.set_yscale("log")
