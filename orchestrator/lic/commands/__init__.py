@@ -1,0 +1,1 @@
+"""The sub-commands of ``lic``, one module each with ``register(subparsers)`` (see :mod:`lic.cli`)."""
