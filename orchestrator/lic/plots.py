@@ -1,7 +1,7 @@
 """Plots of a results folder, like the paper's Figs. 5-11.
 
 They read the folder only through :mod:`lic.results.reader`, so they draw a finished run,
-a running one or one from another machine alike; nothing here writes results.
+a running one or one copied from another machine alike, and write nothing but the PNGs:
 
 * ``impedance_error.png`` -- the impedance error ``w`` (36) of the first and last trial
   (Figs. 5-7);

@@ -1,8 +1,9 @@
 """The in-process reference run: the same cores as the FMUs, stepped without FMI.
 
-It follows the master's ordering exactly (Gauss-Seidel: plant outputs -> controller ->
-plant; Jacobi: both step on the previous exchange), so the FMU path must reproduce it to
-round-off (``tests/test_fmu_equivalence.py``).
+It follows the master's orderings (:data:`lic.master.ORDERINGS`; Gauss-Seidel: plant outputs
+-> controller -> plant; Jacobi: both step on the previous exchange) and adds the same
+measurement noise (:class:`lic.trial.MeasurementNoise`), so the FMU path reproduces it bit
+for bit (``tests/test_master_paths.py``).
 """
 from __future__ import annotations
 
