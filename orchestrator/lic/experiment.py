@@ -27,7 +27,7 @@ import numpy as np
 from .engines import ENGINES as _ENGINE_CLASSES
 from .engines import FmuEngine, InProcessEngine, TrialStopped
 from .metrics import reference_on_grid, trial_metrics
-from .scenario import Scenario, scenario_from_dict
+from .scenario import Scenario
 
 ENGINES = tuple(_ENGINE_CLASSES)
 """The engine names: ``("fmu", "in-process")``."""
@@ -300,14 +300,14 @@ def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: boo
     """
     from lic_controller.memory import read_profile_file
 
-    from .results import ResultsError, read_summary, resume_point
+    from .results import ResultsError, read_scenario, read_summary, resume_point
 
     summary = read_summary(out_dir)
     memory_file = summary.get("memory_file", "")
     if not memory_file:
         raise ResultsError(f"the run in {str(out_dir)!r} had no memory file: its learning "
                            f"cannot be resumed (run it again)")
-    scenario = scenario_from_dict(summary["scenario"])
+    scenario = read_scenario(summary)
     engine = summary.get("engine", "fmu")
     planned = int(summary.get("planned_trials", scenario.trials))
     if os.path.exists(memory_file):
