@@ -401,8 +401,8 @@ class CoSimulation:
             base, stride = buf.ctypes.data + column * 8, buf.strides[0]
             at = [c_void_p(base + j * stride) for j in range(n)]
             if sample == -1:
-                self._zeros = (c_double * 3)()
-                at = [c_void_p(addressof(self._zeros))] + at[:-1]
+                zeros = rows[("zeros", column)] = (c_double * _WIDTH)()  # kept with the list
+                at = [c_void_p(addressof(zeros))] + at[:-1]
             rows[key] = at
         return rows[key]
 
@@ -416,7 +416,7 @@ class CoSimulation:
             measured = (c_double * 9)()
             measured_at = [measured] * n
 
-            def measure(_component, _references, _count, j):
+            def measure(_component, _references, _count, j):   # called as a get/set is
                 y = buf[j, :9].tolist()
                 mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
                 measured[:] = mx + mxd + mf
@@ -426,6 +426,7 @@ class CoSimulation:
         for call in ORDERINGS[self.algorithm]:
             if call.action == "measure":
                 if measured is not None:
+                    # its "pointer" of sample j is j itself: it reads row j of the record
                     calls.append((False, measure, None, None, None, range(n), None, "measure"))
                 continue
             fmu = fmus[call.fmu]
