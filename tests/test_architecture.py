@@ -1,6 +1,6 @@
-"""The orchestrator's shape: no import circle among ``lic``'s modules, each layer imports
-only the layers below it (docs/architecture.md), every module says what it holds, and no
-module of the cores or the orchestrator grows past about 700 lines."""
+"""The orchestrator's shape: no import circle among the modules of ``lic`` and of the cores,
+each layer of ``lic`` imports only the layers below it (docs/architecture.md), every module
+says what it holds, and no module of the cores or the orchestrator grows past 700 lines."""
 from __future__ import annotations
 
 import ast
@@ -11,7 +11,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"lic": ROOT / "orchestrator" / "lic",
             "lic_controller": ROOT / "fmu_src" / "lic_controller",
-            "scara_plant": ROOT / "plant" / "scara_plant"}
+            "scara_plant": ROOT / "plant" / "scara_plant",
+            "robot_plant": ROOT / "plant" / "robot_plant"}
 MAX_LINES = 700
 
 LAYERS = {
