@@ -1,9 +1,9 @@
-"""The plant's scalar integrator equals RK4 on 3-vectors with :func:`accelerations` exactly.
+"""The plant's kernels equal RK4 on 3-vectors with :func:`accelerations` exactly.
 
-``scara_plant.dynamics.integration_functions`` generates the integration arithmetic
-specialised on which terms exist; it must do the same floating-point operations in the same
-order as the plain formulation below (RK4 on lists with the crossing split of plant.py's
-documentation), for every specialisation.
+``scara_plant.kernels`` generates the integration arithmetic from one template into Python
+and into C (compiled by ``scara_plant.native``); both must do the same floating-point
+operations in the same order as the plain formulation below (RK4 on lists with the crossing
+split of plant.py's documentation), with and without each term of the model.
 """
 from __future__ import annotations
 
@@ -11,9 +11,24 @@ import math
 
 import pytest
 
-from scara_plant.dynamics import accelerations, integration_functions
+from scara_plant import native
+from scara_plant.dynamics import accelerations
 from scara_plant.parameters import EnvironmentParameters, ScaraParameters
 from scara_plant.plant import ScaraPlant
+
+
+@pytest.fixture(scope="module", params=["python", "native"])
+def kernels(request, tmp_path_factory):
+    """Each backend: the Python kernels, and the C kernels compiled for this test."""
+    if request.param == "python":
+        return native.python_kernels()
+    if native.find_compiler() is None:
+        pytest.skip("no C compiler")
+    directory = tmp_path_factory.mktemp("kernels")
+    native.build_library(directory)
+    loaded = native.load_library(directory)
+    assert loaded is not None and loaded.backend == "native"
+    return loaded
 
 
 def _rk4(p, env, q, qd, tau, dt):
@@ -68,10 +83,10 @@ CASES = {
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
-def test_scalar_integrator_equals_the_vector_formulation(name):
+def test_kernels_equal_the_vector_formulation(kernels, name):
     p, env = CASES[name]
     h = 1.0 / 244.0
-    plant = ScaraPlant(p, env, (0.0, 2.017, 1.885))
+    plant = ScaraPlant(p, env, (0.0, 2.017, 1.885), kernels=kernels)
     q, qd = [0.0, 2.017, 1.885], [0.0, 0.0, 0.0]
     crossings = 0
     for j in range(600):
@@ -91,10 +106,14 @@ def test_scalar_integrator_equals_the_vector_formulation(name):
         assert crossings >= 2  # the split at the surface was exercised
 
 
-def test_acc_equals_accelerations():
-    p, env = CASES["damped plane, no Coulomb friction on z"]
-    acc = integration_functions(p, env)[0]
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_acc_equals_accelerations(kernels, name):
+    p, env = CASES[name]
+    plant = ScaraPlant(p, env, kernels=kernels)
     for q, qd, tau in (([-0.02, 2.2, 1.6], [0.05, 0.3, -0.4], [30.0, 1.0, -0.5]),
                        ([0.01, 1.0, -0.3], [-0.2, -1.0, 2.0], [-5.0, 0.0, 0.3])):
+        plant.set_state({"q": q, "qd": qd, "tau": tau, "force": [0.0] * 3, "qdd": None})
         qdd, f1 = accelerations(p, env, q, qd, tau)
-        assert list(acc(q[0], qd[0], q[2], qd[1], qd[2], *tau)) == qdd + [f1]
+        assert plant.acceleration == qdd
+        plant.step(1e-3)  # the force output after a step is f1 of (6) at the new state
+        assert plant.force == [accelerations(p, env, plant.q, plant.qd, tau)[1], 0.0, 0.0]

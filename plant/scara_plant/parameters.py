@@ -19,6 +19,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import math
 
+from .integrators import METHODS
 
 
 class ParameterError(ValueError):
@@ -66,7 +67,10 @@ class ScaraParameters:
     coulomb_velocity : float
         Velocity scale of the smooth Coulomb model ``F_c tanh(v / v_c)`` [m/s, rad/s], > 0.
     substeps : int
-        Fixed RK4 sub-steps per sample, >= 1.
+        Fixed integration sub-steps per sample, >= 1.
+    integrator : str
+        The explicit Runge-Kutta method of each sub-step, a key of
+        :data:`scara_plant.integrators.METHODS` (``docs/plant-integrator.md`` measures them).
     """
 
     m1: float = 1.5
@@ -79,6 +83,7 @@ class ScaraParameters:
     coulomb_friction: tuple = (4.0, 0.4, 0.2)
     coulomb_velocity: float = 0.02
     substeps: int = 8
+    integrator: str = "rk4"
 
     def __post_init__(self):
         for name in ("m1", "m2", "m3", "a2", "a3"):
@@ -96,6 +101,9 @@ class ScaraParameters:
         s = self.substeps
         if isinstance(s, bool) or not isinstance(s, int) or not (1 <= s <= 10000):
             raise ParameterError("robot.substeps", s, "an integer in [1, 10000]")
+        if self.integrator not in METHODS:
+            raise ParameterError("robot.integrator", self.integrator,
+                                 "one of " + ", ".join(repr(m) for m in METHODS))
 
     @property
     def z_mass(self) -> float:

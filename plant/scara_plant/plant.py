@@ -1,21 +1,24 @@
 """The SCARA plant stepped over one sample with the torque held (zero-order hold).
 
-Integration is fixed-step RK4 with ``substeps`` sub-steps per sample. The contact force (6)
-has a kink where the tool meets the plane; a sub-step that crosses ``X_s`` is split at the
-crossing (found by bisection on the sub-step) so that RK4 never integrates across the kink.
-With the default 8 sub-steps, halving the sub-step changes the trajectories by less than
-1e-6 relative (``tests/test_plant.py``).
+Each sample is ``substeps`` sub-steps of the explicit Runge-Kutta method ``integrator``
+(:mod:`scara_plant.integrators`). The contact force (6) has a kink where the tool meets the
+plane; a sub-step that crosses ``X_s`` is split at the crossing (found by bisection on the
+sub-step) so that no stage integrates across the kink. ``docs/plant-integrator.md`` gives
+the error of each method against a reference solution and its cost.
 
-The arithmetic is scalar Python on six state variables (``z1, θ2, θ3`` and their rates) with
-the parameters folded into :func:`~scara_plant.dynamics.acceleration_function`; it does the
-same floating-point operations as :func:`~scara_plant.dynamics.accelerations` with RK4 on
-3-vectors, so the results are identical. The acceleration at a communication point (the
-output ``Ẍ``) is the first RK4 stage of the next sample and is computed once.
+The arithmetic runs in the kernels generated from one template
+(:data:`~scara_plant.dynamics.ACCELERATION`, :mod:`scara_plant.kernels`): compiled C loaded
+with ctypes where ``lic build`` built the library (:mod:`scara_plant.native`), else the same
+kernels as Python; the two give identical results. The acceleration at a communication point
+(the output ``Ẍ``) is the first stage of the next sample and is computed once.
 """
 from __future__ import annotations
 
-from .dynamics import contact_force, integration_functions
+from .kernels import LAYOUT, STATE_SIZE, parameter_vector
+from .native import Kernels, default_kernels
 from .parameters import EnvironmentParameters, ScaraParameters
+
+_Q, _QD, _TAU, _QDD, _F1 = (LAYOUT[k] for k in ("q", "qd", "tau", "qdd", "f1"))
 
 
 class ScaraPlant:
@@ -27,40 +30,62 @@ class ScaraPlant:
     environment : EnvironmentParameters
     initial_position : sequence of 3 float
         ``X(0)`` [m, rad, rad]; the robot starts at rest.
+    kernels : Kernels, optional
+        Where the arithmetic runs (default :func:`~scara_plant.native.default_kernels`:
+        the compiled library if built, else Python).
+
+    Attributes
+    ----------
+    q, qd : list of 3 float
+        ``X = q`` [m, rad, rad] and ``Ẋ = q̇`` [m/s, rad/s, rad/s] now.
+    force : list of 3 float
+        ``F = [f1, 0, 0]`` of (6) now [N].
+    tau : list of 3 float
+        The torque held [N, N m, N m].
     """
 
     def __init__(self, robot: ScaraParameters, environment: EnvironmentParameters,
-                 initial_position=(0.0, 2.017, 1.885)):
+                 initial_position=(0.0, 2.017, 1.885), kernels: Kernels | None = None):
         self.robot = robot
         self.environment = environment
+        self.kernels = default_kernels() if kernels is None else kernels
         self.reset(initial_position)
 
     def reset(self, initial_position) -> None:
-        self._acc, _, self._integrate = integration_functions(self.robot, self.environment)
-        self.q = [float(v) for v in initial_position]
-        self.qd = [0.0, 0.0, 0.0]
+        """Back to rest at ``initial_position`` with no torque."""
+        k = self.kernels
+        self._par, self._par_arg = k.buffer(parameter_vector(self.robot, self.environment))
+        self._buf, self._arg = k.buffer([0.0] * STATE_SIZE)
+        self._acc = k.acc
+        self._step = k.steps[self.robot.integrator]
+        self._substeps = self.robot.substeps
+        self._buf[_Q:_Q + 3] = [float(v) for v in initial_position]
         self.tau = [0.0, 0.0, 0.0]
-        self._update_outputs()
+        self._acc(self._arg, self._par_arg)  # f1 and q̈ with τ = 0
+        self._fresh = True                   # q̈ in the buffer belongs to (q, q̇, τ)
+        self._publish()
 
-    def _update_outputs(self) -> None:
-        self.force = [contact_force(self.environment, self.q[0], self.qd[0]), 0.0, 0.0]
-        self._qdd = None  # computed when asked for (or by the next step)
+    def _publish(self) -> None:
+        buf = self._buf
+        self.q = buf[_Q:_Q + 3]
+        self.qd = buf[_QD:_QD + 3]
+        self.force = [buf[_F1], 0.0, 0.0]
 
     def set_torque(self, tau) -> None:
         """Apply ``τ`` from now on (zero-order hold until the next call) [N, N m, N m]."""
-        tau = [float(v) for v in tau]
+        tau = [float(tau[0]), float(tau[1]), float(tau[2])]
         if tau != self.tau:
-            self._qdd = None
-        self.tau = tau
+            self._buf[_TAU:_TAU + 3] = tau
+            self.tau = tau
+            self._fresh = False
 
     @property
     def acceleration(self):
         """``Ẍ`` now, with the torque now applied (direct feedthrough of ``τ``)."""
-        if self._qdd is None:
-            q, qd, tau = self.q, self.qd, self.tau
-            zdd, th2dd, th3dd, _ = self._acc(q[0], qd[0], q[2], qd[1], qd[2], tau[0], tau[1], tau[2])
-            self._qdd = [zdd, th2dd, th3dd]
-        return self._qdd
+        if not self._fresh:
+            self._acc(self._arg, self._par_arg)
+            self._fresh = True
+        return self._buf[_QDD:_QDD + 3]
 
     @property
     def outputs(self):
@@ -72,28 +97,30 @@ class ScaraPlant:
         the outputs at the current communication point."""
         return {"q": list(self.q), "qd": list(self.qd), "tau": list(self.tau),
                 "force": list(self.force),
-                "qdd": None if self._qdd is None else [float(v) for v in self._qdd]}
+                "qdd": self._buf[_QDD:_QDD + 3] if self._fresh else None}
 
     def set_state(self, state: dict) -> None:
         """Restore a snapshot of :meth:`get_state`."""
-        self.q = [float(v) for v in state["q"]]
-        self.qd = [float(v) for v in state["qd"]]
+        buf = self._buf
+        buf[_Q:_Q + 3] = [float(v) for v in state["q"]]
+        buf[_QD:_QD + 3] = [float(v) for v in state["qd"]]
         self.tau = [float(v) for v in state["tau"]]
-        self.force = [float(v) for v in state["force"]]
-        self._qdd = None if state["qdd"] is None else [float(v) for v in state["qdd"]]
+        buf[_TAU:_TAU + 3] = self.tau
+        buf[_F1] = float(state["force"][0])
+        self._fresh = state["qdd"] is not None
+        if self._fresh:
+            buf[_QDD:_QDD + 3] = [float(v) for v in state["qdd"]]
+        self._publish()
 
     def step(self, step_size: float, tau=None) -> None:
         """Advance by ``step_size`` with the torque held (``tau``, if given, applied first)."""
         if tau is not None:
             self.set_torque(tau)
-        n = self.robot.substeps
-        u1, u2, u3 = self.tau
-        z, t2, t3 = self.q
-        zd, t2d, t3d = self.qd
-        a1z, a12, a13 = self.acceleration
-        z, t2, t3, zd, t2d, t3d = self._integrate(z, t2, t3, zd, t2d, t3d, u1, u2, u3,
-                                                  a1z, a12, a13, step_size / n, n)
-        self.q = [z, t2, t3]
-        self.qd = [zd, t2d, t3d]
-        self._update_outputs()
-
+        if not self._fresh:
+            self._acc(self._arg, self._par_arg)
+        self._step(self._arg, self._par_arg, self._substeps, step_size)
+        self._fresh = False
+        buf = self._buf
+        self.q = buf[_Q:_Q + 3]
+        self.qd = buf[_QD:_QD + 3]
+        self.force = [buf[_F1], 0.0, 0.0]

@@ -1,0 +1,343 @@
+"""The plant's arithmetic written once, generated into Python and into C.
+
+The acceleration template :data:`~scara_plant.dynamics.ACCELERATION` (the operations of
+:func:`~scara_plant.dynamics.accelerations` on scalars) and a Butcher tableau
+(:mod:`scara_plant.integrators`) are pasted into the source of two kernel functions, in a
+small subset of Python (assignments, ``if``/``else``, ``for .. in range``, ``+ - * /``,
+comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``, ``buf[k]``):
+
+``acc(buf, par)``
+    ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf`` (:data:`LAYOUT`).
+``step_<method>(buf, par, n, h)``
+    ``n`` sub-steps of ``h / n`` with the torque held, the first stage's ``q̈`` taken
+    from ``buf``; a sub-step that crosses the surface ``X_s`` is split at the crossing
+    (bisection, 40 halvings), so no stage straddles the kink of (6). Writes the new state
+    and ``f1`` into ``buf``.
+
+:func:`python_source` is that source (run by :func:`python_kernels`); :func:`c_source`
+translates the same syntax tree into C, statement for statement, parenthesised as the tree
+is, so the compiled code does the same IEEE operations in the same order: the two give
+identical results where they call the same ``libm`` (``native.py`` compiles without
+``-ffast-math`` and with ``-ffp-contract=off``).
+
+``par`` holds the parameters folded into constants (:func:`parameter_vector`); ``buf`` the
+state and outputs at the indices of :data:`LAYOUT` (room is left after ``f1`` for more
+outputs, e.g. sensor models).
+"""
+from __future__ import annotations
+
+import ast
+from functools import lru_cache
+import hashlib
+import math
+
+from .dynamics import ACCELERATION, CONTACT
+from .integrators import METHODS, Tableau
+from .parameters import EnvironmentParameters, ScaraParameters
+
+LAYOUT = {"q": 0, "qd": 3, "tau": 6, "qdd": 9, "f1": 12}
+"""Index in ``buf`` of ``q = [z1, θ2, θ3]``, ``q̇``, ``τ``, ``q̈`` (3 each) and ``f1``."""
+STATE_SIZE = 16
+"""Length of ``buf``."""
+PARAMETERS = ("mz", "mzg", "m3a3", "m3a2a3", "m22_0", "b1", "b2", "b3", "c1", "c2", "c3",
+              "vc", "ks", "xs", "ds")
+"""The constants in ``par``, in order (see :func:`parameter_vector`)."""
+BISECTIONS = 40
+"""Halvings of a sub-step that crosses ``X_s`` (locates the crossing to ``dt / 2^40``)."""
+_STATE = ("z", "t2", "t3", "zd", "t2d", "t3d")
+
+
+def parameter_vector(p: ScaraParameters, env: EnvironmentParameters) -> list:
+    """The constants of the template, in the order of :data:`PARAMETERS`.
+
+    ``m11 = m1 + m2 + m3`` and ``m11 g``, ``m3 a3²``, ``m3 a2 a3``, ``(m2 + m3) a2² + m3 a3²``
+    of (29)-(30); viscous ``b`` and Coulomb ``F_c`` friction, ``v_c``; ``K_s``, ``X_s``,
+    ``D_s`` of (6).
+    """
+    mz = p.z_mass
+    m3a3 = p.m3 * p.a3 * p.a3
+    return [mz, mz * p.gravity, m3a3, p.m3 * p.a2 * p.a3, (p.m2 + p.m3) * p.a2 * p.a2 + m3a3,
+            *p.viscous_friction, *p.coulomb_friction, p.coulomb_velocity,
+            env.contact_stiffness, env.contact_height, env.contact_damping]
+
+
+# -- the source in the Python subset ----------------------------------------------------------
+def _indent(code: str, ind: str) -> list[str]:
+    return [ind + line if line.strip() else line for line in code.splitlines()]
+
+
+def _acc(ind, z, zd, t3, t2d, t3d, out) -> list[str]:
+    """The template with the state names substituted; ``q̈`` into ``out`` (3 names)."""
+    code = ACCELERATION.format(z=z, zd=zd, t3=t3, t2d=t2d, t3d=t3d,
+                               az=out[0], a2=out[1], a3=out[2])
+    return _indent(code, ind)
+
+
+def _sum(first: str, terms) -> str:
+    """``first + c1 * x1 + c2 * x2 ...`` (left to right), the zero terms left out."""
+    expr = first
+    for c, x in terms:
+        expr = f"{expr} + {c} * {x}" if expr else f"{c} * {x}"
+    return expr
+
+
+def _weighted(t: Tableau, names) -> str:
+    """``β1 x1 + β2 x2 ...`` with ``β = 1`` written as ``x`` and ``β = 0`` left out."""
+    parts = []
+    for beta, x in zip(t.beta, names):
+        if beta == 0.0:
+            continue
+        term = x if beta == 1.0 else f"{beta!r} * {x}"
+        if not parts:
+            parts.append(term)
+        elif term.startswith("-"):
+            parts.append(f"- {term[1:]}")
+        else:
+            parts.append(f"+ {term}")
+    return " ".join(parts)
+
+
+def _coefficients(t: Tableau, ind: str, dt: str, tag: str) -> list[str]:
+    """``c_ij = a_ij dt`` for the nonzero ``a_ij`` (named ``{tag}{i}_{j}``) and ``dt / D``."""
+    lines = []
+    for i, row in enumerate(t.a, start=2):
+        for j, a in enumerate(row, start=1):
+            if a not in (0.0, 1.0):
+                lines.append(f"{ind}{tag}{i}_{j} = {a!r} * {dt}")
+    if t.divisor != 1.0:
+        lines.append(f"{ind}{tag}w = {dt} / {t.divisor!r}")
+    return lines
+
+
+def _coef(t: Tableau, i: int, j: int, dt: str, tag: str) -> str:
+    return dt if t.a[i - 2][j - 1] == 1.0 else f"{tag}{i}_{j}"
+
+
+def _stages(t: Tableau, ind: str, y, k1, dt: str, tag: str, z_only=False) -> list[str]:
+    """Stages 2 .. s from the state names ``y`` with first-stage ``q̈`` ``k1``.
+
+    Stage ``i`` has velocity ``{tag}v{i}{z,2,3}`` and acceleration ``{tag}a{i}{z,2,3}``
+    (stage 1: ``y[3:]`` and ``k1``). ``z_only``: only what the new ``z1`` needs (the last
+    stage's ``ż1``, no evaluation of ``q̈`` there).
+    """
+    z, _, t3, zd, t2d, t3d = y
+    vel = {1: (zd, t2d, t3d)}
+    acc = {1: tuple(k1)}
+    lines = []
+    for i, row in enumerate(t.a, start=2):
+        used = [j for j, a in enumerate(row, start=1) if a != 0.0]
+        c = {j: _coef(t, i, j, dt, tag) for j in used}
+        if z_only and i == t.stages:
+            vel[i] = (f"{tag}v{i}z",)
+            lines.append(f"{ind}{vel[i][0]} = {_sum(zd, [(c[j], acc[j][0]) for j in used])}")
+            break
+        lines.append(f"{ind}qz = {_sum(z, [(c[j], vel[j][0]) for j in used])}")
+        lines.append(f"{ind}q3 = {_sum(t3, [(c[j], vel[j][2]) for j in used])}")
+        vel[i] = tuple(f"{tag}v{i}{axis}" for axis in "z23")
+        for axis in range(3):
+            lines.append(f"{ind}{vel[i][axis]} = "
+                         f"{_sum(y[3 + axis], [(c[j], acc[j][axis]) for j in used])}")
+        acc[i] = tuple(f"{tag}a{i}{axis}" for axis in "z23")
+        lines += _acc(ind, "qz", vel[i][0], "q3", vel[i][1], vel[i][2], acc[i])
+    return lines, vel, acc
+
+
+def _result(t: Tableau, y, vel, acc, dt: str, tag: str, axis: int) -> str:
+    """The new value of state variable ``y[axis]`` after the sub-step."""
+    w = f"{tag}w" if t.divisor != 1.0 else dt
+    rates = [vel[i][axis] for i in range(1, t.stages + 1)] if axis < 3 else \
+        [acc[i][axis - 3] for i in range(1, t.stages + 1)]
+    return f"{y[axis]} + {w} * ({_weighted(t, rates)})"
+
+
+def _substep(t, ind, y, k1, dt, tag, out, axes=range(6)):
+    """One sub-step of ``dt`` from ``y``: lines that assign ``out[axis]`` for ``axes``."""
+    lines = _coefficients(t, ind, dt, tag)
+    stage_lines, vel, acc = _stages(t, ind, y, k1, dt, tag, z_only=tuple(axes) == (0,))
+    lines += stage_lines
+    for axis in axes:
+        lines.append(f"{ind}{out[axis]} = {_result(t, y, vel, acc, dt, tag, axis)}")
+    return lines
+
+
+def _step_source(t: Tableau) -> str:
+    y = _STATE
+    k1 = ("k1z", "k12", "k13")
+    new = tuple(f"n_{v}" for v in y)
+    i1, i2, i3 = " " * 8, " " * 12, " " * 16
+    lines = [f"def step_{t.name}(buf, par, n, h):"]
+    lines += [f"    {name} = par[{k}]" for k, name in enumerate(PARAMETERS)]
+    lines += [f"    {name} = buf[{k}]" for k, name in enumerate(y)]
+    lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
+    lines += [f"    {name} = buf[{LAYOUT['qdd'] + i}]" for i, name in enumerate(k1)]
+    lines += ["    dt = h / n", *_coefficients(t, "    ", "dt", "d"),
+              "    for i in range(n):", f"{i1}if i > 0:"]
+    lines += _acc(i2, "z", "zd", "t3", "t2d", "t3d", k1)
+    # the whole sub-step, z first: does it cross the surface?
+    stage_lines, vel, acc = _stages(t, i1, y, k1, "dt", "d")
+    lines += stage_lines
+    lines.append(f"{i1}z1 = {_result(t, y, vel, acc, 'dt', 'd', 0)}")
+    lines.append(f"{i1}if ks != 0.0 and not (z - xs) * (z1 - xs) >= 0.0:")
+    # crossing: bisection on the length of the sub-step, ...
+    lines += [f"{i2}lo = 0.0", f"{i2}hi = dt", f"{i2}for it in range({BISECTIONS}):",
+              f"{i3}mid = 0.5 * (lo + hi)"]
+    lines += _substep(t, i3, y, k1, "mid", "m", ("zm",), axes=(0,))
+    lines += [f"{i3}if (z - xs) * (zm - xs) > 0.0:", f"{i3}    lo = mid",
+              f"{i3}else:", f"{i3}    hi = mid"]
+    # ... the sub-step up to the crossing, z1 = X_s there, then the rest of the sub-step
+    cross = tuple(f"x_{v}" for v in y)
+    lines += _substep(t, i2, y, k1, "hi", "x", cross, axes=range(1, 6))
+    lines.append(f"{i2}{cross[0]} = xs")
+    lines += _acc(i2, cross[0], cross[3], cross[2], cross[4], cross[5], k1)
+    lines.append(f"{i2}rest = dt - hi")
+    lines += _substep(t, i2, cross, k1, "rest", "r", new)
+    lines.append(f"{i1}else:")
+    lines.append(f"{i2}{new[0]} = z1")
+    for axis in range(1, 6):
+        lines.append(f"{i2}{new[axis]} = {_result(t, y, vel, acc, 'dt', 'd', axis)}")
+    lines += [f"{i1}{name} = {n}" for name, n in zip(y, new)]
+    lines += [f"    buf[{k}] = {name}" for k, name in enumerate(y)]
+    lines += _indent(CONTACT.format(z="z", zd="zd"), "    ")
+    lines += [f"    buf[{LAYOUT['f1']}] = fz", "    return 0"]
+    return "\n".join(lines) + "\n"
+
+
+def _acc_source() -> str:
+    lines = ["def acc(buf, par):"]
+    lines += [f"    {name} = par[{k}]" for k, name in enumerate(PARAMETERS)]
+    lines += [f"    {name} = buf[{k}]" for k, name in enumerate(_STATE) if name != "t2"]
+    lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
+    lines += _acc("    ", "z", "zd", "t3", "t2d", "t3d", ("az", "a2", "a3"))
+    lines += [f"    buf[{LAYOUT['qdd'] + i}] = {a}" for i, a in enumerate(("az", "a2", "a3"))]
+    lines += [f"    buf[{LAYOUT['f1']}] = fz", "    return 0"]
+    return "\n".join(lines) + "\n"
+
+
+def python_source(methods=None) -> str:
+    """The kernels ``acc`` and ``step_<name>`` for ``methods`` (default: all of
+    :data:`~scara_plant.integrators.METHODS`) in the Python subset."""
+    methods = _methods(methods)
+    return "\n\n".join([_acc_source(), *(_step_source(t) for t in methods)])
+
+
+def python_kernels(methods=None) -> dict:
+    """``{"acc": acc, "step_<name>": ...}``: :func:`python_source` run by CPython."""
+    namespace = {"cos": math.cos, "sin": math.sin, "tanh": math.tanh}
+    exec(compile(python_source(methods), "<scara_plant.kernels>", "exec"), namespace)
+    return {k: v for k, v in namespace.items() if k == "acc" or k.startswith("step_")}
+
+
+# -- the same syntax tree in C ----------------------------------------------------------------
+_BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
+_COMPARE = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
+_FUNCTIONS = {"cos", "sin", "tanh"}
+_C_SIGNATURES = {"acc": "int scara_acc(double *buf, const double *par)",
+                 "step": "int scara_step_{name}(double *buf, const double *par, int n, double h)"}
+
+
+class _C:
+    """Translate one function of the Python subset into C (anything else is refused)."""
+
+    def __init__(self, fn: ast.FunctionDef, integers: set):
+        self.fn, self.integers = fn, integers
+        self.doubles: list[str] = []
+
+    def expr(self, e) -> str:
+        if isinstance(e, ast.BinOp) and type(e.op) in _BINARY:
+            return f"({self.expr(e.left)} {_BINARY[type(e.op)]} {self.expr(e.right)})"
+        if isinstance(e, ast.UnaryOp) and isinstance(e.op, ast.USub):
+            return f"(-{self.expr(e.operand)})"
+        if isinstance(e, ast.UnaryOp) and isinstance(e.op, ast.Not):
+            return f"(!{self.expr(e.operand)})"
+        if isinstance(e, ast.BoolOp):
+            op = " && " if isinstance(e.op, ast.And) else " || "
+            return "(" + op.join(self.expr(v) for v in e.values) + ")"
+        if isinstance(e, ast.Compare) and len(e.ops) == 1 and type(e.ops[0]) in _COMPARE:
+            return f"({self.expr(e.left)} {_COMPARE[type(e.ops[0])]} {self.expr(e.comparators[0])})"
+        if isinstance(e, ast.Call) and isinstance(e.func, ast.Name) and e.func.id in _FUNCTIONS \
+                and len(e.args) == 1 and not e.keywords:
+            return f"{e.func.id}({self.expr(e.args[0])})"
+        if isinstance(e, ast.Name):
+            return e.id
+        if isinstance(e, ast.Constant) and type(e.value) is float and math.isfinite(e.value):
+            return repr(e.value)  # the shortest repr reads back as the same double
+        if isinstance(e, ast.Constant) and type(e.value) is int:
+            return str(e.value)
+        if isinstance(e, ast.Subscript) and isinstance(e.value, ast.Name) \
+                and isinstance(e.slice, ast.Constant) and type(e.slice.value) is int:
+            return f"{e.value.id}[{e.slice.value}]"
+        raise ValueError(f"kernels: no C for {ast.unparse(e)!r}")
+
+    def target(self, t) -> str:
+        if isinstance(t, ast.Name):
+            if t.id not in self.doubles and t.id not in self.integers:
+                self.doubles.append(t.id)
+            return t.id
+        return self.expr(t)
+
+    def block(self, body, ind) -> list[str]:
+        out = []
+        for st in body:
+            if isinstance(st, ast.Assign) and len(st.targets) == 1:
+                out.append(f"{ind}{self.target(st.targets[0])} = {self.expr(st.value)};")
+            elif isinstance(st, ast.AugAssign) and type(st.op) in _BINARY:
+                out.append(f"{ind}{self.target(st.target)} {_BINARY[type(st.op)]}= "
+                           f"{self.expr(st.value)};")
+            elif isinstance(st, ast.If):
+                out.append(f"{ind}if {self.expr(st.test)} {{")
+                out += self.block(st.body, ind + "    ")
+                if st.orelse:
+                    out.append(f"{ind}}} else {{")
+                    out += self.block(st.orelse, ind + "    ")
+                out.append(f"{ind}}}")
+            elif isinstance(st, ast.For) and isinstance(st.target, ast.Name) \
+                    and isinstance(st.iter, ast.Call) and getattr(st.iter.func, "id", "") == "range" \
+                    and len(st.iter.args) == 1 and not st.orelse:
+                i = st.target.id
+                self.integers.add(i)
+                out.append(f"{ind}for (int {i} = 0; {i} < {self.expr(st.iter.args[0])}; {i}++) {{")
+                out += self.block(st.body, ind + "    ")
+                out.append(f"{ind}}}")
+            elif isinstance(st, ast.Return):
+                out.append(f"{ind}return {self.expr(st.value)};")
+            else:
+                raise ValueError(f"kernels: no C for {ast.unparse(st)!r}")
+        return out
+
+    def function(self, signature: str) -> str:
+        body = self.block(self.fn.body, "    ")
+        decl = [f"    double {', '.join(self.doubles[k:k + 8])};"
+                for k in range(0, len(self.doubles), 8)]
+        return "\n".join([f"{signature}", "{", *decl, *body, "}"]) + "\n"
+
+
+def _methods(methods) -> tuple:
+    return tuple(METHODS.values() if methods is None else methods)
+
+
+@lru_cache(maxsize=8)
+def _c_body(methods: tuple) -> str:
+    tree = ast.parse(python_source(methods))
+    parts = ["/* Generated by scara_plant.kernels from the template in scara_plant/dynamics.py:",
+             "   do not edit. IEEE double arithmetic in the order of the Python source. */",
+             "#include <math.h>", ""]
+    for fn in tree.body:
+        if fn.name == "acc":
+            signature = _C_SIGNATURES["acc"]
+        else:
+            signature = _C_SIGNATURES["step"].format(name=fn.name[len("step_"):])
+        integers = {"n"} if fn.name != "acc" else set()
+        parts.append(_C(fn, integers).function(signature))
+    return "\n".join(parts)
+
+
+def c_digest(methods=None) -> str:
+    """sha256 of the C kernels (without the function that returns it)."""
+    return hashlib.sha256(_c_body(_methods(methods)).encode()).hexdigest()
+
+
+def c_source(methods=None) -> str:
+    """:func:`python_source` translated into C: ``scara_acc``, ``scara_step_<name>`` and
+    ``scara_kernels_digest()`` returning :func:`c_digest`."""
+    body = _c_body(_methods(methods))
+    return body + f'\nconst char *scara_kernels_digest(void) {{ return "{c_digest(methods)}"; }}\n'
