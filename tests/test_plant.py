@@ -55,12 +55,14 @@ def test_free_fall_under_gravity():
     assert plant.q[0] == pytest.approx(-0.5 * p.gravity * 0.1**2, rel=1e-10)
 
 
-def test_halving_the_substep_changes_results_by_less_than_1e_6():
-    s8 = default_scenario()
-    s16 = s8.with_overrides({"robot": {"substeps": 2 * s8.robot.substeps}})
-    for a, b in zip(run_in_process(s8, trials=2), run_in_process(s16, trials=2)):
+def test_twice_the_substeps_change_the_closed_loop_by_less_than_1e_6():
+    """Every recorded signal (plant and controller) of two closed-loop trials is insensitive
+    to the integration (the integrator's own error is in tests/test_plant_integrator.py)."""
+    s1 = default_scenario()
+    s2 = s1.with_overrides({"robot": {"substeps": 2 * s1.robot.substeps}})
+    for a, b in zip(run_in_process(s1, trials=2), run_in_process(s2, trials=2)):
         assert a.F[:, 0].max() > 5.0  # the trial has contact
-        for name in ("X", "Xdot", "Xddot", "F"):
+        for name in ("X", "Xdot", "Xddot", "F", "T", "z"):
             x, y = getattr(a, name), getattr(b, name)
             scale = np.max(np.abs(y), axis=0)
             scale[scale == 0] = 1.0
@@ -70,6 +72,9 @@ def test_halving_the_substep_changes_results_by_less_than_1e_6():
 @pytest.mark.parametrize("kwargs, name", [
     ({"m1": 0.0}, "robot.m1"), ({"a3": -1.0}, "robot.a3"), ({"substeps": 0}, "robot.substeps"),
     ({"viscous_friction": (1.0, -1.0, 0.0)}, "robot.viscous_friction"),
+    ({"integrator": "euler"}, "robot.integrator"), ({"tolerance": -1e-9}, "robot.tolerance"),
+    ({"tolerance": math.nan}, "robot.tolerance"),
+    ({"integrator": "rk4", "tolerance": 1e-9}, "robot.tolerance"),  # rk4 has no error estimate
 ])
 def test_invalid_plant_parameters(kwargs, name):
     with pytest.raises(ParameterError) as info:

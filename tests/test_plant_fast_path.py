@@ -71,14 +71,15 @@ def _torque(j):
     return [-40.0 * math.sin(0.02 * j) + 39.24, 2.0 * math.cos(0.05 * j), -1.0 * math.sin(0.03 * j)]
 
 
+RK4 = {"integrator": "rk4", "substeps": 8, "tolerance": 0.0}  # classical RK4, fixed sub-steps
 CASES = {
-    "default": (ScaraParameters(), EnvironmentParameters()),
-    "no plane": (ScaraParameters(), EnvironmentParameters(contact_stiffness=0.0)),
+    "default": (ScaraParameters(**RK4), EnvironmentParameters()),
+    "no plane": (ScaraParameters(**RK4), EnvironmentParameters(contact_stiffness=0.0)),
     "damped plane, no Coulomb friction on z": (
-        ScaraParameters(coulomb_friction=(0.0, 0.4, 0.2)),
+        ScaraParameters(coulomb_friction=(0.0, 0.4, 0.2), **RK4),
         EnvironmentParameters(contact_stiffness=8000.0, contact_height=-0.01, contact_damping=50.0)),
     "no Coulomb friction, 3 sub-steps": (
-        ScaraParameters(coulomb_friction=0.0, substeps=3), EnvironmentParameters()),
+        ScaraParameters(coulomb_friction=0.0, **{**RK4, "substeps": 3}), EnvironmentParameters()),
 }
 
 

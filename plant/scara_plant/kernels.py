@@ -4,15 +4,18 @@ The acceleration template :data:`~scara_plant.dynamics.ACCELERATION` (the operat
 :func:`~scara_plant.dynamics.accelerations` on scalars) and a Butcher tableau
 (:mod:`scara_plant.integrators`) are pasted into the source of two kernel functions, in a
 small subset of Python (assignments, ``if``/``else``, ``for .. in range``, ``+ - * /``,
-comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``, ``buf[k]``):
+comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``/``abs``, ``buf[k]``):
 
-``acc(buf, par)``
-    ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf`` (:data:`LAYOUT`).
-``step_<method>(buf, par, n, h)``
-    ``n`` sub-steps of ``h / n`` with the torque held, the first stage's ``q̈`` taken
-    from ``buf``; a sub-step that crosses the surface ``X_s`` is split at the crossing
-    (bisection, 40 halvings), so no stage straddles the kink of (6). Writes the new state
-    and ``f1`` into ``buf``.
+``acc(buf)``
+    ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf``.
+``step_<method>(buf)``
+    ``n`` sub-steps of ``h / n`` with the torque held (``n``, ``h`` in ``buf``), the first
+    stage's ``q̈`` taken from ``buf``; a sub-step that crosses the surface ``X_s`` is split
+    at the crossing (bisection, 40 halvings), so no stage straddles the kink of (6). For a
+    method with an embedded error estimate and a tolerance ``> 0`` in ``buf``, the sample is
+    taken again with twice the sub-steps while a sub-step's estimated local error (position,
+    and ``h`` times velocity) is above the tolerance. Writes the new state and ``f1`` into
+    ``buf``.
 
 :func:`python_source` is that source (run by :func:`python_kernels`); :func:`c_source`
 translates the same syntax tree into C, statement for statement, parenthesised as the tree
@@ -20,9 +23,11 @@ is, so the compiled code does the same IEEE operations in the same order: the tw
 identical results where they call the same ``libm`` (``native.py`` compiles without
 ``-ffast-math`` and with ``-ffp-contract=off``).
 
-``par`` holds the parameters folded into constants (:func:`parameter_vector`); ``buf`` the
-state and outputs at the indices of :data:`LAYOUT` (room is left after ``f1`` for more
-outputs, e.g. sensor models).
+``buf`` is one array of doubles (:data:`LAYOUT`): the state and outputs, the torque, ``n``
+and ``h``, and from :data:`LAYOUT` ``["par"]`` on the parameters folded into the template's
+constants (:func:`parameter_vector`). One pointer is the whole interface of the compiled
+kernels, the cheapest call through ctypes. Indices 16 to 31 are free for more signals
+(sensor models, say).
 """
 from __future__ import annotations
 
@@ -30,20 +35,27 @@ import ast
 from functools import lru_cache
 import hashlib
 import math
+from pathlib import Path
 
 from .dynamics import ACCELERATION, CONTACT
 from .integrators import METHODS, Tableau
 from .parameters import EnvironmentParameters, ScaraParameters
 
-LAYOUT = {"q": 0, "qd": 3, "tau": 6, "qdd": 9, "f1": 12}
-"""Index in ``buf`` of ``q = [z1, θ2, θ3]``, ``q̇``, ``τ``, ``q̈`` (3 each) and ``f1``."""
-STATE_SIZE = 16
-"""Length of ``buf``."""
+LAYOUT = {"q": 0, "qd": 3, "f1": 6, "qdd": 7, "tau": 10, "n": 13, "h": 14, "tol": 15,
+          "par": 32}
+"""Index in ``buf`` of ``q = [z1, θ2, θ3]`` [m, rad], ``q̇`` (3 each), ``f1`` [N], ``q̈``,
+``τ`` (3 each), the sub-steps ``n`` (a whole number), the sample ``h`` [s], the local error
+tolerance [m, rad] and the first of the parameters."""
 PARAMETERS = ("mz", "mzg", "m3a3", "m3a2a3", "m22_0", "b1", "b2", "b3", "c1", "c2", "c3",
               "vc", "ks", "xs", "ds")
-"""The constants in ``par``, in order (see :func:`parameter_vector`)."""
+"""The constants from ``buf[LAYOUT["par"]]`` on, in order (see :func:`parameter_vector`)."""
+BUFFER_SIZE = LAYOUT["par"] + len(PARAMETERS)
+"""Length of ``buf``."""
 BISECTIONS = 40
 """Halvings of a sub-step that crosses ``X_s`` (locates the crossing to ``dt / 2^40``)."""
+DOUBLINGS = 6
+"""With an error tolerance: how often the sub-steps of a sample may be doubled (to at most
+``2^6 n``); a sample whose error is still larger is taken with the last attempt."""
 _STATE = ("z", "t2", "t3", "zd", "t2d", "t3d")
 
 
@@ -81,10 +93,10 @@ def _sum(first: str, terms) -> str:
     return expr
 
 
-def _weighted(t: Tableau, names) -> str:
+def _weighted(weights, names) -> str:
     """``β1 x1 + β2 x2 ...`` with ``β = 1`` written as ``x`` and ``β = 0`` left out."""
     parts = []
-    for beta, x in zip(t.beta, names):
+    for beta, x in zip(weights, names):
         if beta == 0.0:
             continue
         term = x if beta == 1.0 else f"{beta!r} * {x}"
@@ -145,9 +157,23 @@ def _stages(t: Tableau, ind: str, y, k1, dt: str, tag: str, z_only=False) -> lis
 def _result(t: Tableau, y, vel, acc, dt: str, tag: str, axis: int) -> str:
     """The new value of state variable ``y[axis]`` after the sub-step."""
     w = f"{tag}w" if t.divisor != 1.0 else dt
-    rates = [vel[i][axis] for i in range(1, t.stages + 1)] if axis < 3 else \
+    rates = _rates(t, vel, acc, axis)
+    return f"{y[axis]} + {w} * ({_weighted(t.beta, rates)})"
+
+
+def _rates(t: Tableau, vel, acc, axis: int):
+    return [vel[i][axis] for i in range(1, t.stages + 1)] if axis < 3 else \
         [acc[i][axis - 3] for i in range(1, t.stages + 1)]
-    return f"{y[axis]} + {w} * ({_weighted(t, rates)})"
+
+
+def _error(t: Tableau, ind: str, vel, acc, dt: str) -> list[str]:
+    """``worst = max(worst, |δq|, h |δq̇|)`` with the embedded estimate ``δ = dt Σ e_i K_i``."""
+    lines = []
+    for axis in range(6):
+        delta = f"{dt} * ({_weighted(t.error, _rates(t, vel, acc, axis))})"
+        lines += [f"{ind}e = abs({delta})" if axis < 3 else f"{ind}e = h * abs({delta})",
+                  f"{ind}if e > worst:", f"{ind}    worst = e"]
+    return lines
 
 
 def _substep(t, ind, y, k1, dt, tag, out, axes=range(6)):
@@ -157,21 +183,34 @@ def _substep(t, ind, y, k1, dt, tag, out, axes=range(6)):
     lines += stage_lines
     for axis in axes:
         lines.append(f"{ind}{out[axis]} = {_result(t, y, vel, acc, dt, tag, axis)}")
-    return lines
+    return lines, vel, acc
+
+
+def _unpack_parameters() -> list[str]:
+    return [f"    {name} = buf[{LAYOUT['par'] + k}]" for k, name in enumerate(PARAMETERS)]
 
 
 def _step_source(t: Tableau) -> str:
+    """``step_<name>``: the sub-steps of a sample; with error weights, the number of
+    sub-steps doubled (up to :data:`DOUBLINGS` times) until every sub-step's estimated local
+    error is within the tolerance in ``buf``."""
     y = _STATE
     k1 = ("k1z", "k12", "k13")
     new = tuple(f"n_{v}" for v in y)
-    i1, i2, i3 = " " * 8, " " * 12, " " * 16
-    lines = [f"def step_{t.name}(buf, par, n, h):"]
-    lines += [f"    {name} = par[{k}]" for k, name in enumerate(PARAMETERS)]
-    lines += [f"    {name} = buf[{k}]" for k, name in enumerate(y)]
+    adaptive = bool(t.error)
+    b = " " * (8 if adaptive else 4)  # the body's indent
+    i1, i2, i3 = b + " " * 4, b + " " * 8, b + " " * 12
+    lines = [f"def step_{t.name}(buf):"]
+    lines += _unpack_parameters()
     lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
-    lines += [f"    {name} = buf[{LAYOUT['qdd'] + i}]" for i, name in enumerate(k1)]
-    lines += ["    dt = h / n", *_coefficients(t, "    ", "dt", "d"),
-              "    for i in range(n):", f"{i1}if i > 0:"]
+    lines += [f"    n = int(buf[{LAYOUT['n']}])", f"    h = buf[{LAYOUT['h']}]"]
+    if adaptive:
+        lines += [f"    tol = buf[{LAYOUT['tol']}]", f"    for attempt in range({DOUBLINGS + 1}):",
+                  f"{b}worst = 0.0"]
+    lines += [f"{b}{name} = buf[{k}]" for k, name in enumerate(y)]
+    lines += [f"{b}{name} = buf[{LAYOUT['qdd'] + i}]" for i, name in enumerate(k1)]
+    lines += [f"{b}dt = h / n", *_coefficients(t, b, "dt", "d"),
+              f"{b}for i in range(n):", f"{i1}if i > 0:"]
     lines += _acc(i2, "z", "zd", "t3", "t2d", "t3d", k1)
     # the whole sub-step, z first: does it cross the surface?
     stage_lines, vel, acc = _stages(t, i1, y, k1, "dt", "d")
@@ -181,21 +220,28 @@ def _step_source(t: Tableau) -> str:
     # crossing: bisection on the length of the sub-step, ...
     lines += [f"{i2}lo = 0.0", f"{i2}hi = dt", f"{i2}for it in range({BISECTIONS}):",
               f"{i3}mid = 0.5 * (lo + hi)"]
-    lines += _substep(t, i3, y, k1, "mid", "m", ("zm",), axes=(0,))
+    lines += _substep(t, i3, y, k1, "mid", "m", ("zm",), axes=(0,))[0]
     lines += [f"{i3}if (z - xs) * (zm - xs) > 0.0:", f"{i3}    lo = mid",
               f"{i3}else:", f"{i3}    hi = mid"]
     # ... the sub-step up to the crossing, z1 = X_s there, then the rest of the sub-step
     cross = tuple(f"x_{v}" for v in y)
-    lines += _substep(t, i2, y, k1, "hi", "x", cross, axes=range(1, 6))
+    lines += _substep(t, i2, y, k1, "hi", "x", cross, axes=range(1, 6))[0]
     lines.append(f"{i2}{cross[0]} = xs")
     lines += _acc(i2, cross[0], cross[3], cross[2], cross[4], cross[5], k1)
     lines.append(f"{i2}rest = dt - hi")
-    lines += _substep(t, i2, cross, k1, "rest", "r", new)
+    rest_lines, rest_vel, rest_acc = _substep(t, i2, cross, k1, "rest", "r", new)
+    lines += rest_lines
+    if adaptive:
+        lines += _error(t, i2, rest_vel, rest_acc, "rest")
     lines.append(f"{i1}else:")
     lines.append(f"{i2}{new[0]} = z1")
     for axis in range(1, 6):
         lines.append(f"{i2}{new[axis]} = {_result(t, y, vel, acc, 'dt', 'd', axis)}")
+    if adaptive:
+        lines += _error(t, i2, vel, acc, "dt")
     lines += [f"{i1}{name} = {n}" for name, n in zip(y, new)]
+    if adaptive:
+        lines += [f"{b}if tol == 0.0 or worst <= tol:", f"{b}    break", f"{b}n = n * 2"]
     lines += [f"    buf[{k}] = {name}" for k, name in enumerate(y)]
     lines += _indent(CONTACT.format(z="z", zd="zd"), "    ")
     lines += [f"    buf[{LAYOUT['f1']}] = fz", "    return 0"]
@@ -203,8 +249,8 @@ def _step_source(t: Tableau) -> str:
 
 
 def _acc_source() -> str:
-    lines = ["def acc(buf, par):"]
-    lines += [f"    {name} = par[{k}]" for k, name in enumerate(PARAMETERS)]
+    lines = ["def acc(buf):"]
+    lines += _unpack_parameters()
     lines += [f"    {name} = buf[{k}]" for k, name in enumerate(_STATE) if name != "t2"]
     lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
     lines += _acc("    ", "z", "zd", "t3", "t2d", "t3d", ("az", "a2", "a3"))
@@ -230,9 +276,14 @@ def python_kernels(methods=None) -> dict:
 # -- the same syntax tree in C ----------------------------------------------------------------
 _BINARY = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/"}
 _COMPARE = {ast.Lt: "<", ast.LtE: "<=", ast.Gt: ">", ast.GtE: ">=", ast.Eq: "==", ast.NotEq: "!="}
-_FUNCTIONS = {"cos", "sin", "tanh"}
-_C_SIGNATURES = {"acc": "int scara_acc(double *buf, const double *par)",
-                 "step": "int scara_step_{name}(double *buf, const double *par, int n, double h)"}
+_FUNCTIONS = {"cos": "cos", "sin": "sin", "tanh": "tanh", "abs": "fabs"}
+_C_SIGNATURES = {"acc": "int scara_acc(double *buf)",
+                 "step": "int scara_step_{name}(double *buf)"}
+
+
+def _is_int_call(e) -> bool:
+    return isinstance(e, ast.Call) and isinstance(e.func, ast.Name) and e.func.id == "int" \
+        and len(e.args) == 1 and not e.keywords
 
 
 class _C:
@@ -241,6 +292,7 @@ class _C:
     def __init__(self, fn: ast.FunctionDef, integers: set):
         self.fn, self.integers = fn, integers
         self.doubles: list[str] = []
+        self.int_locals: list[str] = []
 
     def expr(self, e) -> str:
         if isinstance(e, ast.BinOp) and type(e.op) in _BINARY:
@@ -256,7 +308,9 @@ class _C:
             return f"({self.expr(e.left)} {_COMPARE[type(e.ops[0])]} {self.expr(e.comparators[0])})"
         if isinstance(e, ast.Call) and isinstance(e.func, ast.Name) and e.func.id in _FUNCTIONS \
                 and len(e.args) == 1 and not e.keywords:
-            return f"{e.func.id}({self.expr(e.args[0])})"
+            return f"{_FUNCTIONS[e.func.id]}({self.expr(e.args[0])})"
+        if _is_int_call(e):  # a whole number held as a double: truncation, as in Python
+            return f"((int) {self.expr(e.args[0])})"
         if isinstance(e, ast.Name):
             return e.id
         if isinstance(e, ast.Constant) and type(e.value) is float and math.isfinite(e.value):
@@ -279,6 +333,10 @@ class _C:
         out = []
         for st in body:
             if isinstance(st, ast.Assign) and len(st.targets) == 1:
+                if isinstance(st.targets[0], ast.Name) and _is_int_call(st.value) \
+                        and st.targets[0].id not in self.integers:
+                    self.integers.add(st.targets[0].id)
+                    self.int_locals.append(st.targets[0].id)
                 out.append(f"{ind}{self.target(st.targets[0])} = {self.expr(st.value)};")
             elif isinstance(st, ast.AugAssign) and type(st.op) in _BINARY:
                 out.append(f"{ind}{self.target(st.target)} {_BINARY[type(st.op)]}= "
@@ -300,14 +358,17 @@ class _C:
                 out.append(f"{ind}}}")
             elif isinstance(st, ast.Return):
                 out.append(f"{ind}return {self.expr(st.value)};")
+            elif isinstance(st, ast.Break):
+                out.append(f"{ind}break;")
             else:
                 raise ValueError(f"kernels: no C for {ast.unparse(st)!r}")
         return out
 
     def function(self, signature: str) -> str:
         body = self.block(self.fn.body, "    ")
-        decl = [f"    double {', '.join(self.doubles[k:k + 8])};"
-                for k in range(0, len(self.doubles), 8)]
+        decl = [f"    int {', '.join(self.int_locals)};"] if self.int_locals else []
+        decl += [f"    double {', '.join(self.doubles[k:k + 8])};"
+                 for k in range(0, len(self.doubles), 8)]
         return "\n".join([f"{signature}", "{", *decl, *body, "}"]) + "\n"
 
 
@@ -326,18 +387,22 @@ def _c_body(methods: tuple) -> str:
             signature = _C_SIGNATURES["acc"]
         else:
             signature = _C_SIGNATURES["step"].format(name=fn.name[len("step_"):])
-        integers = {"n"} if fn.name != "acc" else set()
-        parts.append(_C(fn, integers).function(signature))
+        parts.append(_C(fn, set()).function(signature))
     return "\n".join(parts)
 
 
-def c_digest(methods=None) -> str:
-    """sha256 of the C kernels (without the function that returns it)."""
-    return hashlib.sha256(_c_body(_methods(methods)).encode()).hexdigest()
+def source_digest(methods=None) -> str:
+    """sha256 of the kernels' Python source and of this module (the translator): it names
+    the compiled library and is compiled into it (``scara_kernels_digest()``), so a library
+    is used only with the sources it was built from."""
+    digest = hashlib.sha256(python_source(methods).encode())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()
 
 
-def c_source(methods=None) -> str:
+def c_source(methods=None, digest: str | None = None) -> str:
     """:func:`python_source` translated into C: ``scara_acc``, ``scara_step_<name>`` and
-    ``scara_kernels_digest()`` returning :func:`c_digest`."""
+    ``scara_kernels_digest()`` returning ``digest`` (default :func:`source_digest`)."""
     body = _c_body(_methods(methods))
-    return body + f'\nconst char *scara_kernels_digest(void) {{ return "{c_digest(methods)}"; }}\n'
+    digest = source_digest(methods) if digest is None else digest
+    return body + f'\nconst char *scara_kernels_digest(void) {{ return "{digest}"; }}\n'

@@ -15,15 +15,18 @@ backends give bit-identical results where CPython's ``math`` uses the system ``l
 """
 from __future__ import annotations
 
-import ctypes
+import array
 from functools import lru_cache
 import hashlib
 import os
 from pathlib import Path
 import shutil
-import subprocess
-import sysconfig
-import tempfile
+import sys
+
+try:
+    import ctypes
+except ImportError:  # a CPython built without libffi: the Python kernels run
+    ctypes = None
 
 from . import kernels
 from .integrators import METHODS
@@ -52,28 +55,27 @@ class Kernels:
     path : Path or None
         The library (native backend).
     acc : callable
-        ``acc(buf, par)``.
+        ``acc(arg)``, ``arg`` from :meth:`buffer`.
     steps : dict
-        ``{method name: step(buf, par, n, h)}``.
+        ``{method name: step(arg)}``.
     """
 
     def __init__(self, backend, acc, steps, path=None):
         self.backend, self.acc, self.steps, self.path = backend, acc, steps, path
 
-    def buffer(self, values):
-        """A buffer holding ``values`` for the kernels, and the argument that passes it.
+    def buffer(self, size: int = kernels.BUFFER_SIZE):
+        """A zeroed buffer of ``size`` doubles for the kernels, and the argument passing it.
 
         Returns
         -------
-        (buffer, argument)
-            A list and itself (Python), or a ctypes ``double`` array and its address (native);
-            either is read and written with ``buffer[i]`` and slices.
+        (array.array, argument)
+            The buffer (``"d"`` items, read and written in place) and what the kernels take:
+            the array itself (Python) or a ctypes array over its memory (native).
         """
+        buf = array.array("d", bytes(8 * size))
         if self.backend == "python":
-            buf = [float(v) for v in values]
             return buf, buf
-        buf = (ctypes.c_double * len(values))(*values)
-        return buf, ctypes.addressof(buf)
+        return buf, (ctypes.c_double * size).from_buffer(buf)
 
     def __repr__(self):
         return f"Kernels({self.backend!r}{'' if self.path is None else f', {str(self.path)!r}'})"
@@ -94,13 +96,15 @@ def _python_kernels(methods: tuple) -> Kernels:
 
 @lru_cache(maxsize=None)
 def _digest(methods: tuple) -> str:
-    return hashlib.sha256((kernels.c_source(methods) + repr(CFLAGS)).encode()).hexdigest()
+    """The kernels' :func:`~scara_plant.kernels.source_digest` with the compiler flags."""
+    return hashlib.sha256((kernels.source_digest(methods) + repr(CFLAGS)).encode()).hexdigest()
 
 
 def library_name(methods=None) -> str:
     """File name of the library for the current sources (with ``methods``, default all of
     :data:`~scara_plant.integrators.METHODS`), flags and platform."""
-    platform = sysconfig.get_platform().replace("-", "_").replace(".", "_")
+    machine = os.uname().machine if hasattr(os, "uname") else os.environ.get("PROCESSOR_ARCHITECTURE", "")
+    platform = f"{sys.platform}_{machine}".replace("-", "_").replace(".", "_")
     return f"libscara_kernels-{_digest(_methods(methods))[:16]}-{platform}.so"
 
 
@@ -143,6 +147,8 @@ def build_library(directory: str | os.PathLike | None = None, compiler: str | No
     NativeBuildError
         The compiler failed.
     """
+    import subprocess
+    import tempfile
     directory = Path(LIBRARY_DIR if directory is None else directory)
     compiler = compiler or find_compiler()
     if compiler is None:
@@ -155,7 +161,7 @@ def build_library(directory: str | os.PathLike | None = None, compiler: str | No
     if not target.exists():
         with tempfile.TemporaryDirectory(prefix="scara-kernels-") as tmp:
             source = Path(tmp) / "scara_kernels.c"
-            source.write_text(kernels.c_source(methods))
+            source.write_text(kernels.c_source(methods, _digest(_methods(methods))))
             out = Path(tmp) / target.name
             cmd = [compiler, *CFLAGS, "-o", str(out), str(source), "-lm"]
             proc = subprocess.run(cmd, capture_output=True, text=True)
@@ -182,7 +188,7 @@ def load_library(directory: str | os.PathLike | None = None, methods=None) -> Ke
     """
     methods = _methods(methods)
     path = Path(LIBRARY_DIR if directory is None else directory) / library_name(methods)
-    if not path.is_file():
+    if ctypes is None or not path.is_file():
         return None
     try:
         lib = ctypes.CDLL(str(path))
@@ -190,15 +196,16 @@ def load_library(directory: str | os.PathLike | None = None, methods=None) -> Ke
         return None
     digest = lib.scara_kernels_digest
     digest.restype, digest.argtypes = ctypes.c_char_p, ()
-    if digest().decode() != kernels.c_digest(methods):
+    if digest().decode() != _digest(methods):
         return None
-    vp, c_int, c_double = ctypes.c_void_p, ctypes.c_int, ctypes.c_double
+    # int f(double *buf): called with the ctypes array of Kernels.buffer only, so without
+    # argtypes (ctypes passes an array as its pointer; that is its cheapest call)
     acc = lib.scara_acc
-    acc.argtypes, acc.restype = (vp, vp), c_int
+    acc.restype = ctypes.c_int
     steps = {}
     for t in methods:
         f = getattr(lib, f"scara_step_{t.name}")
-        f.argtypes, f.restype = (vp, vp, c_int, c_double), c_int
+        f.restype = ctypes.c_int
         steps[t.name] = f
     return Kernels("native", acc, steps, path)
 

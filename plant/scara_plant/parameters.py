@@ -67,10 +67,15 @@ class ScaraParameters:
     coulomb_velocity : float
         Velocity scale of the smooth Coulomb model ``F_c tanh(v / v_c)`` [m/s, rad/s], > 0.
     substeps : int
-        Fixed integration sub-steps per sample, >= 1.
+        Integration sub-steps per sample (the fewest, with a ``tolerance``), in [1, 10000].
     integrator : str
         The explicit Runge-Kutta method of each sub-step, a key of
         :data:`scara_plant.integrators.METHODS` (``docs/plant-integrator.md`` measures them).
+    tolerance : float
+        Local error tolerance of a sub-step [m, rad], >= 0: while the method's embedded error
+        estimate of a position, or of ``h`` times a velocity, is larger in some sub-step,
+        the sample is taken again with twice the sub-steps (``substeps`` is the fewest).
+        0 = always ``substeps``. Only for a method with an error estimate (``dop853``).
     """
 
     m1: float = 1.5
@@ -82,8 +87,9 @@ class ScaraParameters:
     viscous_friction: tuple = (10.0, 0.5, 0.2)
     coulomb_friction: tuple = (4.0, 0.4, 0.2)
     coulomb_velocity: float = 0.02
-    substeps: int = 8
-    integrator: str = "rk4"
+    substeps: int = 1
+    integrator: str = "dop853"
+    tolerance: float = 1e-11
 
     def __post_init__(self):
         for name in ("m1", "m2", "m3", "a2", "a3"):
@@ -104,6 +110,12 @@ class ScaraParameters:
         if self.integrator not in METHODS:
             raise ParameterError("robot.integrator", self.integrator,
                                  "one of " + ", ".join(repr(m) for m in METHODS))
+        object.__setattr__(self, "tolerance", _finite("robot.tolerance", self.tolerance, 0.0, 1.0))
+        if self.tolerance > 0.0 and not METHODS[self.integrator].error:
+            raise ParameterError("robot.tolerance", self.tolerance,
+                                 f"0 with integrator {self.integrator!r} (no error estimate); "
+                                 "a tolerance needs one of "
+                                 + ", ".join(repr(m) for m, t in METHODS.items() if t.error))
 
     @property
     def z_mass(self) -> float:

@@ -14,11 +14,17 @@ kernels as Python; the two give identical results. The acceleration at a communi
 """
 from __future__ import annotations
 
-from .kernels import LAYOUT, STATE_SIZE, parameter_vector
+import struct
+
+from .kernels import BUFFER_SIZE, LAYOUT, parameter_vector
 from .native import Kernels, default_kernels
 from .parameters import EnvironmentParameters, ScaraParameters
 
-_Q, _QD, _TAU, _QDD, _F1 = (LAYOUT[k] for k in ("q", "qd", "tau", "qdd", "f1"))
+_Q, _QD, _F1, _QDD, _TAU, _N, _H, _TOL, _PAR = (
+    LAYOUT[k] for k in ("q", "qd", "f1", "qdd", "tau", "n", "h", "tol", "par"))
+_OUTPUTS = struct.Struct("7d").unpack_from   # q, q̇, f1 (LAYOUT: indices 0 .. 6)
+_QDD_AT = struct.Struct("3d").unpack_from
+assert (_Q, _QD, _F1) == (0, 3, 6)
 
 
 class ScaraPlant:
@@ -54,28 +60,33 @@ class ScaraPlant:
     def reset(self, initial_position) -> None:
         """Back to rest at ``initial_position`` with no torque."""
         k = self.kernels
-        self._par, self._par_arg = k.buffer(parameter_vector(self.robot, self.environment))
-        self._buf, self._arg = k.buffer([0.0] * STATE_SIZE)
+        self._buf, self._arg = buf, _ = k.buffer(BUFFER_SIZE)
+        for i, v in enumerate(parameter_vector(self.robot, self.environment)):
+            buf[_PAR + i] = v
+        for i, v in enumerate(initial_position):
+            buf[_Q + i] = float(v)
+        buf[_N] = self.robot.substeps
+        buf[_TOL] = self.robot.tolerance
+        self._h = 0.0
         self._acc = k.acc
         self._step = k.steps[self.robot.integrator]
-        self._substeps = self.robot.substeps
-        self._buf[_Q:_Q + 3] = [float(v) for v in initial_position]
         self.tau = [0.0, 0.0, 0.0]
-        self._acc(self._arg, self._par_arg)  # f1 and q̈ with τ = 0
-        self._fresh = True                   # q̈ in the buffer belongs to (q, q̇, τ)
+        self._acc(self._arg)  # f1, and q̈ with τ = 0
+        self._fresh = True    # q̈ in the buffer belongs to (q, q̇, τ)
         self._publish()
 
     def _publish(self) -> None:
-        buf = self._buf
-        self.q = buf[_Q:_Q + 3]
-        self.qd = buf[_QD:_QD + 3]
-        self.force = [buf[_F1], 0.0, 0.0]
+        z, t2, t3, zd, t2d, t3d, f1 = _OUTPUTS(self._buf)
+        self.q = [z, t2, t3]
+        self.qd = [zd, t2d, t3d]
+        self.force = [f1, 0.0, 0.0]
 
     def set_torque(self, tau) -> None:
         """Apply ``τ`` from now on (zero-order hold until the next call) [N, N m, N m]."""
         tau = [float(tau[0]), float(tau[1]), float(tau[2])]
         if tau != self.tau:
-            self._buf[_TAU:_TAU + 3] = tau
+            buf = self._buf
+            buf[_TAU], buf[_TAU + 1], buf[_TAU + 2] = tau
             self.tau = tau
             self._fresh = False
 
@@ -83,9 +94,9 @@ class ScaraPlant:
     def acceleration(self):
         """``Ẍ`` now, with the torque now applied (direct feedthrough of ``τ``)."""
         if not self._fresh:
-            self._acc(self._arg, self._par_arg)
+            self._acc(self._arg)
             self._fresh = True
-        return self._buf[_QDD:_QDD + 3]
+        return list(_QDD_AT(self._buf, 8 * _QDD))
 
     @property
     def outputs(self):
@@ -97,19 +108,21 @@ class ScaraPlant:
         the outputs at the current communication point."""
         return {"q": list(self.q), "qd": list(self.qd), "tau": list(self.tau),
                 "force": list(self.force),
-                "qdd": self._buf[_QDD:_QDD + 3] if self._fresh else None}
+                "qdd": list(_QDD_AT(self._buf, 8 * _QDD)) if self._fresh else None}
 
     def set_state(self, state: dict) -> None:
         """Restore a snapshot of :meth:`get_state`."""
         buf = self._buf
-        buf[_Q:_Q + 3] = [float(v) for v in state["q"]]
-        buf[_QD:_QD + 3] = [float(v) for v in state["qd"]]
-        self.tau = [float(v) for v in state["tau"]]
-        buf[_TAU:_TAU + 3] = self.tau
+        for i in range(3):
+            buf[_Q + i] = float(state["q"][i])
+            buf[_QD + i] = float(state["qd"][i])
         buf[_F1] = float(state["force"][0])
+        self.tau = []
+        self.set_torque(state["tau"])
         self._fresh = state["qdd"] is not None
         if self._fresh:
-            buf[_QDD:_QDD + 3] = [float(v) for v in state["qdd"]]
+            for i in range(3):
+                buf[_QDD + i] = float(state["qdd"][i])
         self._publish()
 
     def step(self, step_size: float, tau=None) -> None:
@@ -117,10 +130,12 @@ class ScaraPlant:
         if tau is not None:
             self.set_torque(tau)
         if not self._fresh:
-            self._acc(self._arg, self._par_arg)
-        self._step(self._arg, self._par_arg, self._substeps, step_size)
+            self._acc(self._arg)
+        if step_size != self._h:
+            self._buf[_H] = self._h = step_size
+        self._step(self._arg)
         self._fresh = False
-        buf = self._buf
-        self.q = buf[_Q:_Q + 3]
-        self.qd = buf[_QD:_QD + 3]
-        self.force = [buf[_F1], 0.0, 0.0]
+        z, t2, t3, zd, t2d, t3d, f1 = _OUTPUTS(self._buf)
+        self.q = [z, t2, t3]
+        self.qd = [zd, t2d, t3d]
+        self.force = [f1, 0.0, 0.0]
