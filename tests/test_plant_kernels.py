@@ -114,3 +114,19 @@ def test_the_translator_refuses_what_it_cannot_translate(source):
                                                               source.splitlines()))
     with pytest.raises(ValueError, match="no C for"):
         kernels._C(fn.body[0], set()).function("int f(double *buf)")
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_a_state_out_of_range_is_an_error_in_both_backends(compiled, method):
+    """A torque far out of any physical range drives the state to inf: both backends raise
+    PlantStateError at the same sample, never hand on NaN silently."""
+    from scara_plant.plant import PlantStateError
+    robot = ScaraParameters(integrator=method, tolerance=0.0)
+    failed_at = []
+    for k in (native.python_kernels(), compiled):
+        plant = ScaraPlant(robot, EnvironmentParameters(), kernels=k)
+        with pytest.raises(PlantStateError, match="not finite"):
+            for j in range(100):
+                plant.step(1.0 / 244.0, [1e300, -1e300, 1e300])
+        failed_at.append(j)
+    assert failed_at[0] == failed_at[1] < 99

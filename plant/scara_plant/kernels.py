@@ -15,7 +15,7 @@ comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``/``abs``, ``buf[k]`
     method with an embedded error estimate and a tolerance ``> 0`` in ``buf``, the sample is
     taken again with twice the sub-steps while a sub-step's estimated local error (position,
     and ``h`` times velocity) is above the tolerance. Writes the new state and ``f1`` into
-    ``buf``.
+    ``buf``; returns 1 when the new state is not finite (else 0).
 
 :func:`python_source` is that source (run by :func:`python_kernels`); :func:`c_source`
 translates the same syntax tree into C, statement for statement, parenthesised as the tree
@@ -244,7 +244,10 @@ def _step_source(t: Tableau) -> str:
         lines += [f"{b}if tol == 0.0 or worst <= tol:", f"{b}    break", f"{b}n = n * 2"]
     lines += [f"    buf[{k}] = {name}" for k, name in enumerate(y)]
     lines += _indent(CONTACT.format(z="z", zd="zd"), "    ")
-    lines += [f"    buf[{LAYOUT['f1']}] = fz", "    return 0"]
+    lines += [f"    buf[{LAYOUT['f1']}] = fz",
+              # x - x == 0 is false for inf and NaN: 1 = the state is no longer finite
+              "    if not (" + " and ".join(f"{v} - {v} == 0.0" for v in y) + "):",
+              "        return 1", "    return 0"]
     return "\n".join(lines) + "\n"
 
 

@@ -154,9 +154,6 @@ def build_library(directory: str | os.PathLike | None = None, compiler: str | No
     if compiler is None:
         return None
     directory.mkdir(parents=True, exist_ok=True)
-    ignore = directory / ".gitignore"
-    if not ignore.exists():
-        ignore.write_text("# built by scara_plant.native.build_library\n*\n")
     target = directory / library_name(methods)
     if not target.exists():
         with tempfile.TemporaryDirectory(prefix="scara-kernels-") as tmp:

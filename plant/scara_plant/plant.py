@@ -27,6 +27,10 @@ _QDD_AT = struct.Struct("3d").unpack_from
 assert (_Q, _QD, _F1) == (0, 3, 6)
 
 
+class PlantStateError(ArithmeticError):
+    """The state left the range of floating point numbers (inf or NaN) in a step."""
+
+
 class ScaraPlant:
     """SCARA state ``(q, q̇)`` with outputs ``X, Ẋ, Ẍ, F`` at the communication points.
 
@@ -126,15 +130,30 @@ class ScaraPlant:
         self._publish()
 
     def step(self, step_size: float, tau=None) -> None:
-        """Advance by ``step_size`` with the torque held (``tau``, if given, applied first)."""
+        """Advance by ``step_size`` with the torque held (``tau``, if given, applied first).
+
+        Raises
+        ------
+        PlantStateError
+            The state is no longer finite (a torque far out of any physical range); the
+            plant must be reset.
+        """
         if tau is not None:
             self.set_torque(tau)
         if not self._fresh:
             self._acc(self._arg)
         if step_size != self._h:
-            self._buf[_H] = self._h = step_size
-        self._step(self._arg)
+            self._buf[_H] = self._h = float(step_size)
+        try:
+            failed = self._step(self._arg)
+        except (ValueError, OverflowError):  # the Python kernels' math on inf: cos(inf)
+            failed = True
         self._fresh = False
+        if failed:
+            raise PlantStateError(
+                f"the plant's state is not finite after a step of {step_size!r} s with the "
+                f"torque {self.tau} held (q = {list(self._buf[_Q:_Q + 3])}, "
+                f"q̇ = {list(self._buf[_QD:_QD + 3])}): the torque drove the model out of range")
         z, t2, t3, zd, t2d, t3d, f1 = _OUTPUTS(self._buf)
         self.q = [z, t2, t3]
         self.qd = [zd, t2d, t3d]
