@@ -7,6 +7,7 @@ Run from the project folder::
     .venv/bin/python benchmarks/bench_integrator.py --callgrind       # + instruction counts
     .venv/bin/python benchmarks/bench_integrator.py --stiffness 35000 --trials 0
     .venv/bin/python benchmarks/bench_integrator.py --json out.json --markdown
+    .venv/bin/python benchmarks/bench_integrator.py --compare rk4:8 dop853:1:1e-11
 
 What it does:
 
@@ -25,6 +26,11 @@ What it does:
    (median) for the compiled and the Python kernels; with ``--callgrind`` also the
    instructions (``valgrind --tool=callgrind``, repeatable under load) of the kernels
    alone and of the whole replay loop (a run replaying nothing subtracted).
+
+``--compare A B`` instead runs the scenario's trials closed-loop in-process with the
+integration settings ``A`` and ``B`` and reports how far every recorded signal of ``B`` is
+from ``A`` and the RMS impedance error (36) of the first and last trial with each: what a
+change of the integrator does to the results (the FMUs reproduce the in-process run).
 
 Nothing here asserts; ``tests/test_plant_integrator.py`` checks the default's bound on a
 shorter replay.
@@ -301,6 +307,36 @@ def run(args) -> dict:
             "rows": list(rows.values())}
 
 
+def compare_closed_loop(scenario, a, b, trials: int) -> dict:
+    """Closed-loop in-process runs with integration settings ``a`` and ``b``
+    (``(method, substeps, tolerance)``): per signal the largest difference relative to the
+    signal's largest magnitude (per joint, then the worst joint and trial), the RMS
+    impedance error of the first and the last trial, and the largest relative difference of
+    the RMS impedance error over all trials and joints."""
+    import numpy as np
+    from lic.metrics import trial_metrics
+    from lic.reference_run import run_in_process
+    from lic.trial import SIGNALS
+    runs = []
+    for method, n, tol in (a, b):
+        robot = dataclasses.replace(scenario.robot, integrator=method, substeps=n, tolerance=tol)
+        runs.append(run_in_process(dataclasses.replace(scenario, robot=robot), trials=trials))
+    diff = {}
+    for ra, rb in zip(*runs):
+        for name in SIGNALS:
+            x, y = getattr(ra, name), getattr(rb, name)
+            scale = np.max(np.abs(x), axis=0)
+            scale[scale == 0.0] = 1.0
+            rel = float(np.max(np.max(np.abs(y - x), axis=0) / scale))
+            diff[name] = max(diff.get(name, 0.0), rel)
+    rms = [np.array([trial_metrics(scenario, r)["rms_impedance_error"] for r in run]) for run in runs]
+    return {"a": a, "b": b, "trials": trials, "max_relative_difference": diff,
+            "rms_impedance_error": {label: {k: r[k].tolist() for k in (0, trials - 1)}
+                                    for label, r in zip(("a", "b"), rms)},
+            "rms_impedance_error_max_relative_difference":
+                float(np.max(np.abs(rms[1] - rms[0]) / rms[0]))}
+
+
 def markdown(result: dict) -> str:
     """The table of error against cost."""
     cg = any("callgrind_kernels" in r for r in result["rows"])
@@ -345,10 +381,22 @@ def main(argv=None) -> int:
     parser.add_argument("--no-check", action="store_true", help="skip the Radau reference")
     parser.add_argument("--json", help="write the results here")
     parser.add_argument("--markdown", action="store_true", help="print the table as markdown")
+    parser.add_argument("--compare", nargs=2, metavar=("A", "B"),
+                        help="closed-loop runs with settings method:substeps[:tolerance] A and B")
+    parser.add_argument("--compare-trials", type=int, default=30, help="trials of --compare")
     parser.add_argument("--child", nargs=6, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         _child(args.child)
+        return 0
+    if args.compare:
+        from lic.scenario import default_scenario, load_scenario
+        scenario = load_scenario(args.config) if args.config else default_scenario()
+        result = compare_closed_loop(scenario, *(_parse_candidate(c) for c in args.compare),
+                                     args.compare_trials)
+        if args.json:
+            Path(args.json).write_text(json.dumps(result, indent=1))
+        print(json.dumps(result, indent=1))
         return 0
     result = run(args)
     if args.json:
