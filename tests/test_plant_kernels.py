@@ -99,11 +99,14 @@ def test_a_failing_compiler_is_reported(tmp_path):
     assert not list(tmp_path.glob("*.so"))
 
 
-def test_a_rebuild_replaces_other_versions(tmp_path):
-    old = tmp_path / "libscara_kernels-0000000000000000-old.so"
+def test_a_rebuild_replaces_other_versions_for_its_platform(tmp_path):
+    platform = native.library_name().rsplit("-", 1)[1]
+    old = tmp_path / f"libscara_kernels-0000000000000000-{platform}"
+    other_platform = tmp_path / "libscara_kernels-0000000000000000-darwin_arm64.so"
     old.write_bytes(b"")
+    other_platform.write_bytes(b"")
     built = native.build_library(tmp_path)
-    assert built.exists() and not old.exists()
+    assert built.exists() and not old.exists() and other_platform.exists()
     assert native.build_library(tmp_path) == built  # nothing to do the second time
 
 

@@ -9,7 +9,7 @@
 """
 from .parameters import ScaraParameters, EnvironmentParameters
 from .dynamics import inertia_matrix, bias_forces, contact_force, accelerations
-from .plant import ScaraPlant
+from .plant import PlantStateError, ScaraPlant
 
 __all__ = ["ScaraParameters", "EnvironmentParameters", "inertia_matrix", "bias_forces",
-           "contact_force", "accelerations", "ScaraPlant"]
+           "contact_force", "accelerations", "ScaraPlant", "PlantStateError"]

@@ -3,8 +3,9 @@
 The acceleration template :data:`~scara_plant.dynamics.ACCELERATION` (the operations of
 :func:`~scara_plant.dynamics.accelerations` on scalars) and a Butcher tableau
 (:mod:`scara_plant.integrators`) are pasted into the source of two kernel functions, in a
-small subset of Python (assignments, ``if``/``else``, ``for .. in range``, ``+ - * /``,
-comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``/``abs``, ``buf[k]``):
+small subset of Python (assignments, ``if``/``else``, ``for .. in range``, ``break``,
+``+ - * /``, comparisons, ``and``/``or``/``not``, ``cos``/``sin``/``tanh``/``abs``, ``int``,
+``buf[k]``):
 
 ``acc(buf)``
     ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf``.
@@ -125,12 +126,17 @@ def _coef(t: Tableau, i: int, j: int, dt: str, tag: str) -> str:
     return dt if t.a[i - 2][j - 1] == 1.0 else f"{tag}{i}_{j}"
 
 
-def _stages(t: Tableau, ind: str, y, k1, dt: str, tag: str, z_only=False) -> list[str]:
+def _stages(t: Tableau, ind: str, y, k1, dt: str, tag: str, z_only=False):
     """Stages 2 .. s from the state names ``y`` with first-stage ``q̈`` ``k1``.
 
     Stage ``i`` has velocity ``{tag}v{i}{z,2,3}`` and acceleration ``{tag}a{i}{z,2,3}``
     (stage 1: ``y[3:]`` and ``k1``). ``z_only``: only what the new ``z1`` needs (the last
     stage's ``ż1``, no evaluation of ``q̈`` there).
+
+    Returns
+    -------
+    (list of str, dict, dict)
+        The lines, and the names of the stages' velocities and accelerations by stage.
     """
     z, _, t3, zd, t2d, t3d = y
     vel = {1: (zd, t2d, t3d)}

@@ -100,12 +100,15 @@ def _digest(methods: tuple) -> str:
     return hashlib.sha256((kernels.source_digest(methods) + repr(CFLAGS)).encode()).hexdigest()
 
 
+def _platform() -> str:
+    machine = os.uname().machine if hasattr(os, "uname") else os.environ.get("PROCESSOR_ARCHITECTURE", "")
+    return f"{sys.platform}_{machine}".replace("-", "_").replace(".", "_")
+
+
 def library_name(methods=None) -> str:
     """File name of the library for the current sources (with ``methods``, default all of
     :data:`~scara_plant.integrators.METHODS`), flags and platform."""
-    machine = os.uname().machine if hasattr(os, "uname") else os.environ.get("PROCESSOR_ARCHITECTURE", "")
-    platform = f"{sys.platform}_{machine}".replace("-", "_").replace(".", "_")
-    return f"libscara_kernels-{_digest(_methods(methods))[:16]}-{platform}.so"
+    return f"libscara_kernels-{_digest(_methods(methods))[:16]}-{_platform()}.so"
 
 
 def _methods(methods) -> tuple:
@@ -126,7 +129,8 @@ def build_library(directory: str | os.PathLike | None = None, compiler: str | No
     """Compile the C kernels into ``directory`` (default :data:`LIBRARY_DIR`).
 
     Nothing is compiled when the library for the current sources is there already; other
-    versions in ``directory`` are removed. Writing is atomic (concurrent builds are safe).
+    versions for this platform in ``directory`` are removed. Writing is atomic (concurrent
+    builds are safe).
 
     Parameters
     ----------
@@ -167,7 +171,7 @@ def build_library(directory: str | os.PathLike | None = None, compiler: str | No
             partial = directory / f".{target.name}.{os.getpid()}.partial"
             shutil.copyfile(out, partial)
             os.replace(partial, target)
-    for old in directory.glob("libscara_kernels-*.so"):
+    for old in directory.glob(f"libscara_kernels-*-{_platform()}.so"):
         if old != target:
             old.unlink(missing_ok=True)
     return target
