@@ -58,7 +58,7 @@ DEFAULT_SCENARIO: dict = {
     "robot": {
         "m1": 1.5, "m2": 1.5, "m3": 1.0, "a2": 0.35, "a3": 0.30, "gravity": 9.81,
         "viscous_friction": [10.0, 0.5, 0.2], "coulomb_friction": [4.0, 0.4, 0.2],
-        "coulomb_velocity": 0.02, "substeps": 8,
+        "coulomb_velocity": 0.02, "substeps": 1,
     },
     "environment": {
         "contact_stiffness": 5000.0, "contact_height": -0.02,
