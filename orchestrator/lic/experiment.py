@@ -246,7 +246,7 @@ class LearningRun:
             result.out_dir = self.writer.finish(result)
             if self.writer.summary["trials"]:
                 from .plots import plot_results
-                plot_results(result.out_dir)
+                result.extra["plots"] = plot_results(result.out_dir)  # the PNGs written
         return result
 
 

@@ -1,16 +1,27 @@
 """Plots of a results folder, like the paper's Figs. 5-11.
 
 They read the folder only through :mod:`lic.results.reader`, so they draw a finished run,
-a running one or one copied from another machine alike, and write nothing but the PNGs:
+a running one or one copied from another machine alike, and write nothing but the PNGs
+(:data:`PLOTS`). Each draws a set of trials (:func:`select_trials`; default
+:func:`default_trials`: 0, 1, 5, 10, ..., last), coloured from dark (early) to light (late):
 
-* ``impedance_error.png`` -- the impedance error ``w`` (36) of the first and last trial
-  (Figs. 5-7);
-* ``trajectory_error.png`` -- ``X_d - X`` of the first and last trial (Figs. 8-10);
-* ``contact_force.png`` -- the contact force ``f1`` (Fig. 11);
-* ``rms_impedance_error.png`` -- the RMS of (36) per trial.
+* ``impedance_error.png`` -- the impedance error ``w`` (36) per joint (Figs. 5-7): left the
+  trials together, on a scale set by the bulk of the data (what lies beyond, such as trial
+  0's start, is shaded and its extremes are written above the panel), right the last of
+  them at its own scale;
+* ``trajectory_error.png`` -- ``X_d - X`` in mm and mrad (Figs. 8-10), laid out the same;
+* ``trajectory.png`` -- ``X`` against the reference ``X_d`` (33), with the plane ``X_s``;
+* ``feedforward.png`` -- the learned feedforward ``m_k`` (14) each trial used, and the
+  profile the run ended with;
+* ``contact_force.png`` -- the z axis against the plane height ``X_s`` of each trial, and the
+  contact force ``f1`` with the contact onset marked (Fig. 11);
+* ``rms_impedance_error.png`` -- the RMS of (36) per trial, log scale.
+
+Legends sit outside the axes. ``lic plot DIR`` draws them again for any set of trials.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
@@ -18,73 +29,369 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from lic_controller.parameters import ParameterError  # noqa: E402
 
-from .metrics import reference_on_grid  # noqa: E402
-from .results.reader import read_scenario, read_summary, read_trial, recorded_trials  # noqa: E402
+from .results.reader import (read_final_profile, read_reference, read_summary,  # noqa: E402
+                             read_trial, recorded_trials)
 
-JOINTS = ("joint one (z1) [N]", "joint two (θ2) [N m]", "joint three (θ3) [N m]")
-ERROR_UNITS = ("z1 [m]", "θ2 [rad]", "θ3 [rad]")
+PLOTS = ("impedance_error.png", "trajectory_error.png", "trajectory.png", "feedforward.png",
+         "contact_force.png", "rms_impedance_error.png")
+"""The files :func:`plot_results` writes, in order."""
+
+JOINTS = ("z1", "θ2", "θ3")
+"""Joint names as the figures (and the console tables) show them."""
+
+FORCE_UNITS = ("N", "N m", "N m")
+"""Units of (36), ``m_k`` and ``T`` per joint."""
+
+ERROR_SCALE, ERROR_UNITS = 1e3, ("mm", "mrad", "mrad")
+"""Trajectory errors as the console prints them."""
+
+MAX_CURVES = 8
+"""At most this many trials in the default set (:func:`default_trials`)."""
+
+DPI = 100
 
 
-def _first_last(out_dir, summary):
-    trials = recorded_trials(summary)
-    return read_trial(out_dir, trials[0]), read_trial(out_dir, trials[-1]), trials[0], trials[-1]
+def default_trials(recorded, max_curves: int = MAX_CURVES) -> list[int]:
+    """The trials drawn by default: all if there are at most ``max_curves``, otherwise the
+    first two, every ``s``-th (``s`` = 5, 10, 20, 50, ... the smallest that keeps the set at
+    ``max_curves``) and the last: ``0, 1, 5, 10, 15, 20, 25, 29`` for 30 trials."""
+    recorded = sorted(int(k) for k in recorded)
+    if len(recorded) <= max_curves:
+        return recorded
+    ends = {recorded[0], recorded[1], recorded[-1]}
+    for step in _nice_steps():
+        middle = {k for k in recorded if k % step == 0} - ends
+        if len(middle) <= max_curves - len(ends):
+            return sorted(ends | middle)
+    raise AssertionError("unreachable")
 
 
-def plot_results(out_dir) -> list[Path]:
-    """Write the PNG plots of a results folder; returns their paths."""
-    out_dir = Path(out_dir)
+def _nice_steps():
+    """5, 10, 20, 50, 100, 200, ..."""
+    scale = 1
+    while True:
+        yield from (5 * scale, 10 * scale, 20 * scale)
+        scale *= 10
+
+
+def select_trials(recorded, wanted=None, name: str = "trials") -> list[int]:
+    """The trials to draw, in order.
+
+    Parameters
+    ----------
+    recorded : sequence of int
+        The trials the folder holds (:func:`lic.results.recorded_trials`).
+    wanted : sequence of int or "last", optional
+        Trial numbers, ``"last"`` for the last recorded one; default :func:`default_trials`.
+    name : str
+        The parameter's name in the error message (``--trials`` for the command line).
+
+    Raises
+    ------
+    ParameterError
+        A trial the folder does not hold, or an empty selection.
+    """
+    recorded = sorted(int(k) for k in recorded)
+    if not recorded:
+        raise ParameterError(name, wanted, "a folder with at least one recorded trial")
+    if wanted is None:
+        return default_trials(recorded)
+    allowed = f"trials {recorded[0]} .. {recorded[-1]} of this run, or 'last'"
+    if len(recorded) != recorded[-1] - recorded[0] + 1:
+        allowed = f"recorded trials {recorded}, or 'last'"
+    chosen = set()
+    for item in wanted:
+        if isinstance(item, str) and item.strip().lower() == "last":
+            chosen.add(recorded[-1])
+            continue
+        if isinstance(item, bool) or not isinstance(item, (int, np.integer)) or item not in recorded:
+            raise ParameterError(name, item, allowed)
+        chosen.add(int(item))
+    if not chosen:
+        raise ParameterError(name, list(wanted), f"at least one of the {allowed}")
+    return sorted(chosen)
+
+
+@dataclass
+class _Run:
+    """What the figures draw, read once from the folder."""
+
+    summary: dict
+    recorded: list
+    trials: list
+    data: dict        # trial -> read_trial(...)
+    xd: np.ndarray    # (N, 3)
+    heights: dict     # trial -> contact height X_s [m]
+    final: np.ndarray | None
+
+    @property
+    def time(self) -> np.ndarray:
+        return self.data[self.trials[0]]["time"]
+
+    @property
+    def colours(self) -> dict:
+        shades = plt.get_cmap("plasma")(np.linspace(0.0, 0.82, max(len(self.trials), 2)))
+        return {k: shades[i] for i, k in enumerate(self.trials)}
+
+    @property
+    def last(self) -> int:
+        return self.trials[-1]
+
+
+def _read(out_dir: Path, trials) -> _Run:
     summary = read_summary(out_dir)
-    first, last, k0, k1 = _first_last(out_dir, summary)
-    paths = []
+    recorded = recorded_trials(summary)
+    chosen = select_trials(recorded, trials)
+    heights = {m["trial"]: m.get("contact_height") for m in summary["trials"]}
+    return _Run(summary, recorded, chosen, {k: read_trial(out_dir, k) for k in chosen},
+                read_reference(out_dir, summary), heights, read_final_profile(out_dir))
 
-    def overlay(signal, ylabels, title, filename, column=None):
-        fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
-        for i, ax in enumerate(axes):
-            for data, k, style in ((first, k0, "-"), (last, k1, "-")):
-                ax.plot(data["time"], signal(data)[:, i], style, lw=1, label=f"trial {k}")
-            ax.set_ylabel(ylabels[i])
+
+def plot_results(out_dir, trials=None, out=None) -> list[Path]:
+    """Write the plots of a results folder (:data:`PLOTS`).
+
+    Parameters
+    ----------
+    out_dir : path
+        The results folder (read through :mod:`lic.results.reader`).
+    trials : sequence of int or "last", optional
+        The trials to draw (:func:`select_trials`); default :func:`default_trials`.
+    out : path, optional
+        Where to write the PNGs (created); default ``out_dir``.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order of :data:`PLOTS`.
+    """
+    out_dir = Path(out_dir)
+    target = Path(out) if out is not None else out_dir
+    run = _read(out_dir, trials)
+    target.mkdir(parents=True, exist_ok=True)
+    return [_impedance_error(run, target / PLOTS[0]),
+            _trajectory_error(run, target / PLOTS[1]),
+            _trajectory(run, target / PLOTS[2]),
+            _feedforward(run, target / PLOTS[3]),
+            _contact_force(run, target / PLOTS[4]),
+            _rms_per_trial(run, target / PLOTS[5])]
+
+
+# -- the figures -------------------------------------------------------------------------
+
+def _impedance_error(run: _Run, path: Path) -> Path:
+    return _overlay_and_last(run, path, lambda d: d["w"], (1.0, 1.0, 1.0), FORCE_UNITS,
+                             "w", "Impedance error w (36) per joint (Figs. 5-7)")
+
+
+def _trajectory_error(run: _Run, path: Path) -> Path:
+    return _overlay_and_last(run, path, lambda d: run.xd - d["X"], (ERROR_SCALE,) * 3,
+                             ERROR_UNITS, "X_d - X", "Trajectory error X_d - X per joint (Figs. 8-10)")
+
+
+def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str, title: str) -> Path:
+    """Three joints: the trials together (left, bulk scale) and the last alone (right)."""
+    fig = plt.figure(figsize=(12, 8.4), layout="constrained")
+    axes = fig.subplots(3, 2, sharex=True, gridspec_kw={"width_ratios": [1.9, 1]})
+    t, colours = run.time, run.colours
+    for i in range(3):
+        left, right = axes[i]
+        curves = {k: signal(run.data[k])[:, i] * scales[i] for k in run.trials}
+        start = _start_transient(curves)
+        for k, y in curves.items():
+            left.plot(t, y, lw=1.7 if k == run.last else 1.0, color=colours[k],
+                      label=f"trial {k}", zorder=3 if k == run.last else 2)
+        left.set_title(_clip_start(left, t, curves, start, units[i]), fontsize=8, loc="left",
+                       color="0.3")
+        y = curves[run.last]
+        right.plot(t, y, lw=1.2, color=colours[run.last])
+        right.axhline(0.0, color="0.5", lw=0.6)
+        note = _clip_start(right, t, {run.last: y}, start, units[i])
+        right.set_title("; ".join(filter(None, (f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {units[i]}",
+                                                note))), fontsize=8, loc="left", color="0.3")
+        left.set_ylabel(f"{symbol}  {JOINTS[i]} [{units[i]}]")
+        for ax in (left, right):
             ax.grid(True, alpha=0.3)
-        axes[0].legend(loc="upper right")
-        axes[0].set_title(title)
-        axes[-1].set_xlabel("time [s]")
-        fig.tight_layout()
-        path = out_dir / filename
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
-        paths.append(path)
-
-    overlay(lambda d: d["w"], JOINTS, "Impedance error (36), first and last trial (Figs. 5-7)",
-            "impedance_error.png")
-    xd = reference_on_grid(read_scenario(summary))[0]
-    overlay(lambda d: xd - d["X"], ERROR_UNITS,
-            "Reference trajectory error X_d - X, first and last trial (Figs. 8-10)",
-            "trajectory_error.png")
-
-    fig, ax = plt.subplots(figsize=(8, 3.5))
-    for data, k in ((first, k0), (last, k1)):
-        ax.plot(data["time"], data["F"][:, 0], lw=1, label=f"trial {k}")
-    paths.append(_finish(fig, ax, out_dir / "contact_force.png", "time [s]", "contact force f1 [N]",
-                         "Contact force (Fig. 11)"))
-
-    trials = recorded_trials(summary)
-    rms = np.array([t["rms_impedance_error"] for t in summary["trials"]])
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for i, label in enumerate(("z1 [N]", "θ2 [N m]", "θ3 [N m]")):
-        ax.semilogy(trials, rms[:, i], "o-", ms=3, label=label)
-    paths.append(_finish(fig, ax, out_dir / "rms_impedance_error.png", "trial k",
-                         "RMS impedance error w_k", "RMS impedance error (36) per trial"))
-    return paths
+    for ax in axes[-1]:
+        ax.set_xlabel("time t [s]")
+    fig.suptitle(f"{title}; right: trial {run.last} at its own scale")
+    _legend_below(fig, axes[0, 0])
+    return _save(fig, path)
 
 
-def _finish(fig, ax, path: Path, xlabel: str, ylabel: str, title: str) -> Path:
-    """Label a one-axis figure, save it as PNG and close it."""
-    ax.set_xlabel(xlabel)
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
+def _trajectory(run: _Run, path: Path) -> Path:
+    fig = plt.figure(figsize=(10, 8.4), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    t, colours = run.time, run.colours
+    scales, units = (1e3, 1.0, 1.0), ("mm", "rad", "rad")
+    for i, ax in enumerate(axes):
+        for k in run.trials:
+            ax.plot(t, run.data[k]["X"][:, i] * scales[i], color=colours[k],
+                    lw=1.7 if k == run.last else 1.0, label=f"trial {k}")
+        ax.plot(t, run.xd[:, i] * scales[i], "k--", lw=1.1, label="reference X_d (33)")
+        ax.set_ylabel(f"{JOINTS[i]} [{units[i]}]")
+        ax.grid(True, alpha=0.3)
+    _plane_heights(axes[0], run, 1e3)
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle("Joint positions X against the reference X_d (33); z1 with the plane X_s "
+                 "of each trial (dotted)")
+    _legend_below(fig, axes[0])
+    return _save(fig, path)
+
+
+def _feedforward(run: _Run, path: Path) -> Path:
+    fig = plt.figure(figsize=(10, 8.4), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    t, colours = run.time, run.colours
+    final_label = f"final_profile: m after trial {run.recorded[-1]}"
+    for i, ax in enumerate(axes):
+        for k in run.trials:
+            ax.plot(t, run.data[k]["m"][:, i], color=colours[k],
+                    lw=1.7 if k == run.last else 1.0, label=f"m_{k}")
+        if run.final is not None:
+            ax.plot(t, run.final[:, i], "k--", lw=1.0, label=final_label)
+        ax.set_ylabel(f"m {JOINTS[i]} [{FORCE_UNITS[i]}]")
+        ax.grid(True, alpha=0.3)
+    axes[-1].set_xlabel("time t [s]")
+    fig.suptitle("Learned feedforward m_k (14) used in trial k (m_0 = 0: feedback only)")
+    _legend_below(fig, axes[0])
+    return _save(fig, path)
+
+
+def _contact_force(run: _Run, path: Path) -> Path:
+    fig = plt.figure(figsize=(12, 6.4), layout="constrained")
+    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1, 1.3]})
+    t, colours = run.time, run.colours
+    top.plot(t, run.xd[:, 0] * 1e3, "k--", lw=1.1, label="reference z1_d (33)")
+    for k in run.trials:
+        d, c = run.data[k], colours[k]
+        lw = 1.7 if k == run.last else 1.0
+        top.plot(t, d["X"][:, 0] * 1e3, color=c, lw=lw)
+        f = d["F"][:, 0]
+        bottom.plot(t, f, color=c, lw=lw, label=_contact_label(k, t, f, run.heights.get(k)))
+        touching = np.flatnonzero(f > 0.0)
+        if touching.size:
+            onset = t[touching[0]]
+            for ax in (top, bottom):
+                ax.axvline(onset, color=c, lw=0.7, ls=":")
+            bottom.plot([onset], [0.0], marker="v", ms=7, color=c, clip_on=False, zorder=4)
+    _plane_heights(top, run, 1e3)
+    top.set_ylabel("z1 [mm]")
+    top.set_title("z axis and the plane height X_s of each trial (dotted); contact while "
+                  "z1 < X_s", fontsize=9, loc="left")
+    bottom.set_ylabel("contact force f1 [N]")
+    bottom.set_title("contact force; ▼ and the vertical dotted line: contact onset",
+                     fontsize=9, loc="left")
+    bottom.set_xlabel("time t [s]")
+    for ax in (top, bottom):
+        ax.grid(True, alpha=0.3)
+    fig.suptitle("Contact with the plane (Fig. 11)")
+    handles, labels = bottom.get_legend_handles_labels()
+    h2, l2 = top.get_legend_handles_labels()
+    fig.legend(h2 + handles, l2 + labels, loc="outside right upper", fontsize=8,
+               title="trial: plane X_s, contact", title_fontsize=8)
+    return _save(fig, path)
+
+
+def _rms_per_trial(run: _Run, path: Path) -> Path:
+    rms = np.array([m["rms_impedance_error"] for m in run.summary["trials"]])
+    fig = plt.figure(figsize=(9, 4.6), layout="constrained")
+    ax = fig.subplots()
+    for i in range(3):
+        ax.semilogy(run.recorded, rms[:, i], "o-", ms=3, label=f"{JOINTS[i]} [{FORCE_UNITS[i]}]")
+    ax.set_xlabel("trial k")
+    ax.set_ylabel("RMS of w_k (36) [N, N m]")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    ratio = rms[-1] / rms[0]
+    ax.set_title(f"last / first trial: " + ", ".join(f"{JOINTS[i]} {ratio[i]:.3g}" for i in range(3)),
+                 fontsize=9, loc="left")
+    fig.suptitle("RMS impedance error (36) per trial")
+    fig.legend(loc="outside right upper", fontsize=9)
+    return _save(fig, path)
+
+
+# -- pieces ------------------------------------------------------------------------------
+
+def _start_transient(curves: dict) -> int:
+    """Samples at the start of a trial in which the curves go far beyond their bulk (trial
+    0's feedback-only start: the z axis released under gravity), or 0.
+
+    The bulk is each curve's 1st-99th percentile; the start counts if the curves reach more
+    than twice as far and leave that range at the first sample; it ends where they have
+    stayed inside it for 1 % of the trial (at least 5 samples).
+    """
+    values = np.stack(list(curves.values()))
+    lo = float(np.percentile(values, 1, axis=1).min())
+    hi = float(np.percentile(values, 99, axis=1).max())
+    span = hi - lo if hi > lo else max(abs(hi), 1e-12)
+    if values.max() - values.min() <= 2.0 * span:
+        return 0
+    lo, hi = lo - 0.1 * span, hi + 0.1 * span
+    outside = ((values < lo) | (values > hi)).any(axis=0)
+    if not outside[0]:
+        return 0
+    calm = max(5, values.shape[1] // 100)
+    end, quiet = 0, 0
+    for j, out in enumerate(outside):
+        if out:
+            end, quiet = j + 1, 0
+        else:
+            quiet += 1
+            if quiet >= calm:
+                break
+    return end
+
+
+def _clip_start(ax, t, curves: dict, start: int, unit: str) -> str:
+    """Scale ``ax`` to the curves after the first ``start`` samples and shade those; returns
+    the note of the extremes left off the scale ("" if nothing is)."""
+    if start <= 0 or start >= len(t):
+        return ""
+    rest = np.concatenate([y[start:] for y in curves.values()])
+    lo, hi = float(rest.min()), float(rest.max())
+    pad = 0.06 * (hi - lo if hi > lo else max(abs(hi), 1e-12))
+    lo, hi = lo - pad, hi + pad
+    peaks = []
+    for pick in (max, min):
+        k, value = pick(((k, pick(y[:start])) for k, y in curves.items()), key=lambda kv: kv[1])
+        if value > hi or value < lo:
+            peaks.append(f"{value:+.3g}" + (f" (trial {k})" if len(curves) > 1 else ""))
+    if not peaks:
+        return ""
+    ax.set_ylim(lo, hi)
+    ax.axvspan(t[0], t[start - 1], color="0.88", zorder=0)
+    return f"0-{t[start - 1]:.2f} s (shaded) off scale: {', '.join(peaks)} {unit}"
+
+
+def _plane_heights(ax, run: _Run, scale: float) -> None:
+    colours = run.colours
+    for k in run.trials:
+        h = run.heights.get(k)
+        if h is not None:
+            ax.axhline(h * scale, color=colours[k], lw=0.9, ls=":")
+    ax.plot([], [], color="0.3", lw=0.9, ls=":", label="plane X_s (dotted)")
+
+
+def _contact_label(k: int, t, f, height) -> str:
+    where = f"X_s {height * 1e3:.2f} mm" if height is not None else "X_s ?"
+    touching = np.flatnonzero(f > 0.0)
+    if not touching.size:
+        return f"trial {k}: {where}, no contact"
+    end = "end" if touching[-1] == len(f) - 1 else f"{t[touching[-1]]:.2f} s"
+    return f"trial {k}: {where}, {t[touching[0]]:.2f} s - {end}"
+
+
+def _legend_below(fig, ax) -> None:
+    """One legend for the figure, under its axes (never over the data)."""
+    handles, labels = ax.get_legend_handles_labels()
+    per_row = max(1, int(fig.get_figwidth() / 1.45))
+    rows = -(-len(labels) // per_row)
+    fig.legend(handles, labels, loc="outside lower center", ncol=-(-len(labels) // rows),
+               fontsize=9, frameon=False)
+
+
+def _save(fig, path: Path) -> Path:
+    fig.savefig(path, dpi=DPI)
     plt.close(fig)
     return path

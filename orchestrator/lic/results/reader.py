@@ -1,7 +1,9 @@
 """Reading a results folder (see :mod:`lic.results`): its summary, its trials, its scenario.
 
 The one way into a finished or running folder for whatever only reads it: the plots
-(:mod:`lic.plots`), ``lic run --resume`` and the tests. Nothing here writes.
+(:mod:`lic.plots`, ``lic plot``), ``lic run --resume`` and the tests. Nothing here writes.
+Besides the recorded signals: the reference ``X_d`` (:func:`read_reference`) and the
+learned profile the run ended with (:func:`read_final_profile`).
 """
 from __future__ import annotations
 
@@ -41,3 +43,37 @@ def read_trial(out_dir, trial: int) -> dict:
     with h5py.File(Path(out_dir) / TIME_SERIES, "r") as h5:
         g = h5[trial_name(trial)]
         return {name: g[name][()] for name in g}
+
+
+def read_reference(out_dir, summary: dict | None = None):
+    """The reference ``X_d`` (33) of a run on its sample grid ``t_j = j h``, shape ``(N, 3)``
+    [m, rad].
+
+    The plots read ``X_d`` only through this function, wherever the folder keeps it; a folder
+    that does not hold it gets it from its scenario (``summary.json``) through the same
+    reference the controller core follows (``lic_controller.reference.ReferenceTrajectory``,
+    the scenario's ``[trajectory]``).
+
+    Parameters
+    ----------
+    out_dir : path
+        The results folder.
+    summary : dict, optional
+        Its summary, if already read (:func:`read_summary`).
+    """
+    from ..metrics import reference_on_grid
+
+    summary = read_summary(out_dir) if summary is None else summary
+    return reference_on_grid(read_scenario(summary))[0]
+
+
+def read_final_profile(out_dir):
+    """The learned feedforward after the run's last trial (``m`` (14) the next trial would
+    start from), shape ``(N, 3)`` [N, N m]; ``None`` while the run goes on (the profile is
+    written when the run finishes) or when the folder holds none."""
+    path = Path(out_dir) / TIME_SERIES
+    try:
+        with h5py.File(path, "r") as h5:
+            return h5["final_profile"][()] if "final_profile" in h5 else None
+    except FileNotFoundError:
+        return None
