@@ -80,7 +80,7 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
     fmu = out_dir / f"{source.name}.fmu"
     stamp = out_dir / f".{source.name}.sha256"
     digest = _source_digest(source)
-    if not force and fmu.exists() and stamp.exists() and stamp.read_text() == digest:
+    if not force and _is_current(out_dir, source, digest):
         return fmu
     with tempfile.TemporaryDirectory(prefix="lic-build-") as tmp:
         project_files = []
@@ -97,6 +97,29 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
         os.replace(partial, fmu)
     stamp.write_text(digest)
     return fmu
+
+
+def _is_current(out_dir: Path, source: FmuSource, digest: str) -> bool:
+    """The FMU in ``out_dir`` was built from the sources as they are now."""
+    fmu, stamp = out_dir / f"{source.name}.fmu", out_dir / f".{source.name}.sha256"
+    return fmu.exists() and stamp.exists() and stamp.read_text() == digest
+
+
+def stale_fmus(out_dir: str | os.PathLike = "build") -> list[str]:
+    """The file names of the FMUs :func:`build_fmus` would build into ``out_dir`` (missing,
+    or built from other sources); empty when both are up to date."""
+    out_dir = Path(out_dir)
+    return [f"{s.name}.fmu" for s in SOURCES if not _is_current(out_dir, s, _source_digest(s))]
+
+
+def build_notice(out_dir: str | os.PathLike = "build") -> str | None:
+    """What a command says before it builds the FMUs (a build takes seconds and prints
+    nothing itself), or ``None`` when they are up to date."""
+    stale = stale_fmus(out_dir)
+    if not stale:
+        return None
+    return (f"building {' and '.join(stale)} into {out_dir} (first use, or their sources "
+            "changed; a few seconds) ...")
 
 
 def build_fmus(out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:
