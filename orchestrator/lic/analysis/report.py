@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from lic_controller.parameters import ParameterError
+
 from ..scenario import Scenario
 from .convergence import coupled_learning, learning_convergence, time_varying_learning
 from .frequency import feedback_stability, loop_gain_response
@@ -58,6 +60,19 @@ def analyze_joint(scenario: Scenario, joint: int, mode: Mode, trials: int = 10,
     return entry
 
 
+def check_at_time(scenario: Scenario, at_time: float | None, name: str = "at_time") -> None:
+    """Refuse a linearisation instant outside the trial, ``0 <= t* <= N h``, with a
+    :class:`ParameterError` naming ``name`` and that range (``None``: mid-trial, allowed)."""
+    if at_time is None:
+        return
+    end = scenario.grid.duration
+    if isinstance(at_time, bool) or not isinstance(at_time, (int, float, np.number)) \
+            or not np.isfinite(at_time) or not 0.0 <= at_time <= end:
+        raise ParameterError(name, at_time, f"0 <= T <= {end:.4g} s, a time on the trial "
+                                            f"(N = {scenario.grid.samples} samples of "
+                                            f"h = {scenario.grid.step_size:.6g} s)")
+
+
 def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
             coulomb: str = "ignore", bounds: dict | None = None,
             with_response: bool = False, time_varying: bool = False, stride: int = 1) -> dict:
@@ -91,7 +106,13 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
         ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), ``coupled`` -> mode
         -> the θ2-θ3 loop (:func:`coupled_learning`), ``time_varying`` -> mode -> group ->
         entry (only with ``time_varying``), and ``sufficient_condition`` -> joint -> mode.
+
+    Raises
+    ------
+    ParameterError
+        ``at_time`` outside the trial (:func:`check_at_time`).
     """
+    check_at_time(scenario, at_time)
     modes = analysis_modes(scenario, stiffnesses)
     joints: dict = {name: {} for name in JOINTS}
     suff: dict = {name: {} for name in JOINTS}
@@ -140,10 +161,16 @@ def strip_responses(report: dict) -> dict:
     return out
 
 
+SHOWN = {"theta2": "θ2", "theta3": "θ3", "theta2+theta3": "θ2+θ3"}
+"""Joint names as the human table shows them (θ2, as the other console tables and the plots
+do); the JSON document and the sweep columns keep the ASCII names (``theta2``)."""
+
+
 def format_table(report: dict) -> str:
     """The compact human table: one row per joint and mode, then the coupled θ2-θ3 loop
-    (time-invariant, MIMO) and, if computed, the time-varying model (mode ``… LTV``)."""
-    w = 13
+    (time-invariant, MIMO) and, if computed, the time-varying model (mode ``… LTV``).
+    Joints are named as :data:`SHOWN` says."""
+    w = 6
     head = (f"{'joint':<{w}} {'mode':<19} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
             f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")
     rows = [head, "-" * len(head)]
@@ -157,7 +184,7 @@ def format_table(report: dict) -> str:
             sc = report["sufficient_condition"][joint][mode]
             growth = e["transient_growth"]
             rows.append(
-                f"{joint:<{w}} {mode:<19} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
+                f"{SHOWN.get(joint, joint):<{w}} {mode:<19} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
                 f"{num(pm, '.0f'):>6} "
                 f"{e['target_impedance']['damping_ratio']:>6.2f} {e['spectral_radius']:>8.5f} "
                 f"{e['lifted_norm']:>7.4f} {e['monotonic_bound']:>7.4f} "
@@ -172,7 +199,7 @@ def format_table(report: dict) -> str:
                for group, e in groups.items()]
     for group, mode, e, stable in coupled + varying:
         rows.append(
-            f"{group:<{w}} {mode:<19} {'-' if stable is None else ('ok' if stable else 'NO'):<3} "
+            f"{SHOWN.get(group, group):<{w}} {mode:<19} {'-' if stable is None else ('ok' if stable else 'NO'):<3} "
             f"{'-':>6} {'-':>6} {e['spectral_radius']:>8.5f} {e['lifted_norm']:>7.4f} "
             f"{num(e['monotonic_bound'], '.4f'):>7} {num(e['peak_frequency_hz'], '.3g'):>8} "
             f"{e['transient_growth']:>10.3g} {'-':<12} {e['verdict']}")
@@ -180,7 +207,7 @@ def format_table(report: dict) -> str:
             rows.append(f"{'':<{w + 20}}-> {e['suggestion']}")
     s = report["settings"]
     rows.append(f"h = {s['step_size']:.6g} s, N = {s['samples']}, lead = {s['lead']}, "
-                f"master = {s['master']}, K = {s['trials_analyzed']} trials, Coulomb friction "
+                f"master = {s['master']}, horizon K = {s['trials_analyzed']} trials, Coulomb friction "
                 f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s"
                 + (f"; LTV: along the reference, every {s['stride']} sample(s)"
                    if s.get("time_varying") else ""))

@@ -8,7 +8,9 @@ import sys
 from lic_controller.parameters import ParameterError
 
 from ..analysis import BOUND_NAMES, analyze, format_table, plot_loop_gain, strip_responses
+from ..analysis.report import check_at_time
 from ..scenario import load_scenario
+from . import deprecated_option
 
 
 def register(subparsers) -> None:
@@ -22,10 +24,13 @@ def register(subparsers) -> None:
     p.add_argument("--json", action="store_true", help="print a machine-readable JSON document")
     p.add_argument("--stiffness", metavar="K_S", type=float, nargs="+", default=[],
                    help="further environment stiffnesses K_s [N/m] to analyse in contact")
-    p.add_argument("--trials", metavar="K", type=int, default=10,
-                   help="trials over which the transient growth max ||G^k|| is taken (default 10)")
+    p.add_argument("--horizon", metavar="K", type=int, default=10,
+                   help="transient horizon: the trials k <= K over which the growth "
+                        "max ||G^k|| is taken (default 10)")
+    deprecated_option(p, "--trials", "--horizon", dest="horizon", metavar="K", type=int)
     p.add_argument("--at-time", metavar="T", type=float, default=None,
-                   help="linearisation instant on the reference [s] (default: mid-trial)")
+                   help="linearisation instant on the reference, 0 <= T <= N h [s] "
+                        "(default: mid-trial)")
     p.add_argument("--coulomb", choices=("ignore", "slope"), default="ignore",
                    help="smooth Coulomb friction: leave out (default) or use its slope")
     p.add_argument("--bound", metavar="NAME=VALUE", action="append", default=[],
@@ -56,12 +61,13 @@ def _bounds(items) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    if args.trials < 1:
-        raise ParameterError("--trials", args.trials, "an integer >= 1")
+    if args.horizon < 1:
+        raise ParameterError("--horizon", args.horizon, "an integer >= 1 (trials)")
     if args.stride < 1:
         raise ParameterError("--stride", args.stride, "an integer >= 1 (samples)")
     scenario = load_scenario(args.config)
-    report = analyze(scenario, stiffnesses=args.stiffness, trials=args.trials,
+    check_at_time(scenario, args.at_time, "--at-time")
+    report = analyze(scenario, stiffnesses=args.stiffness, trials=args.horizon,
                      at_time=args.at_time, coulomb=args.coulomb, bounds=_bounds(args.bound),
                      with_response=bool(args.plot), time_varying=args.time_varying,
                      stride=args.stride)
