@@ -1,7 +1,11 @@
 """``lic sweep``: a parameter sweep of whole learning runs on a Dask cluster."""
 from __future__ import annotations
 
+import os
 import sys
+
+TABLE_ROWS = 40
+"""At most this many rows of the results table are printed (all are in sweep.csv)."""
 
 
 def register(sub):
@@ -10,10 +14,11 @@ def register(sub):
         description="Run every run of a sweep spec (TOML) as a task on a Dask cluster: a local "
                     "cluster of worker processes by default, or the cluster at --scheduler. "
                     "Writes one row per run to DIR/sweep.parquet (and sweep.csv) as runs finish "
-                    "and a summary plot DIR/sweep.png; re-running into the same DIR skips the "
-                    "finished runs. Exit status 0 if every run is ok, 1 if any diverged or "
-                    "failed, 2 for a bad spec.")
-    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec (see the README, 'Parameter sweeps')")
+                    "and a summary plot DIR/sweep.png, and prints the table; re-running into "
+                    "the same DIR skips the finished runs (a finished run that lacks what "
+                    "--keep-runs or --analyze asks for is run again). Exit status 0 if every "
+                    "run is ok, 1 if any diverged or failed, 2 for a bad spec.")
+    p.add_argument("spec", metavar="SPEC.toml", help="sweep spec (see docs/sweeps.md)")
     p.add_argument("--out", metavar="DIR", help="sweep folder (default: results/sweep-<name>)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: one per CPU)")
@@ -32,6 +37,37 @@ def register(sub):
     p.set_defaults(func=run)
 
 
+def where(args) -> str:
+    """The cluster the runs go to, as the first line says it."""
+    if args.scheduler:
+        return f"the Dask scheduler at {args.scheduler}"
+    if args.workers is None:
+        return f"a local cluster of one worker per CPU ({os.cpu_count() or 1})"
+    return f"a local cluster of {args.workers} worker{'s' if args.workers != 1 else ''}"
+
+
+def format_table(table, parameters, limit: int = TABLE_ROWS) -> str:
+    """The results table as the console shows it: per run its id, varied values, status,
+    trials run and the last trial's RMS impedance error (36) per joint; at most ``limit``
+    rows (the rest: ``sweep.csv``)."""
+    from lic.sweep.outcome import JOINT_NAMES
+    from lic.sweep.plot import SHOWN_JOINTS
+
+    units = ("N", "N m", "N m")
+    columns = {"run_id": "run_id", **{p: p for p in parameters if p in table.columns},
+               "status": "status", "trials_run": "trials"}
+    columns.update({f"rms_last_{j}": f"rms w {s} [{u}]"
+                    for j, s, u in zip(JOINT_NAMES, SHOWN_JOINTS, units)})
+    shown = table[[c for c in columns if c in table.columns]].rename(columns=columns)
+    if "trials" in shown:
+        shown["trials"] = shown["trials"].astype("Int64")
+    text = shown.head(limit).to_string(index=False, na_rep="-",
+                                       float_format=lambda v: f"{v:.4g}")
+    if len(shown) > limit:
+        text += f"\n... {len(shown) - limit} more row(s) in sweep.csv"
+    return text
+
+
 def run(args) -> int:
     from lic.sweep import SweepSpecError, load_spec, plan_runs, run_sweep
 
@@ -39,9 +75,13 @@ def run(args) -> int:
         raise SweepSpecError(f"--workers = {args.workers} is invalid; allowed: an integer >= 1")
     spec = load_spec(args.spec)
     out = args.out or f"results/sweep-{spec.name}"
-    where = args.scheduler or f"a local cluster of {args.workers or 'one per CPU'} worker(s)"
     print(f"sweep {spec.name}: {len(plan_runs(spec))} runs over {', '.join(spec.parameters)} "
-          f"on {where} -> {out}")
+          f"on {where(args)} -> {out}", flush=True)
+    if args.build_dir and (args.engine or spec.engine) == "fmu":
+        from lic.build import build_notice
+        notice = build_notice(args.build_dir)
+        if notice:
+            print(f"lic sweep: {notice}", file=sys.stderr, flush=True)
     try:
         result = run_sweep(spec, out, workers=args.workers, scheduler=args.scheduler,
                            keep_runs=args.keep_runs, analyze=args.analyze,
@@ -52,10 +92,15 @@ def run(args) -> int:
               "again to resume", file=sys.stderr)
         raise
     table = result.table
-    print(f"{len(result.executed)} run(s) executed, {len(result.skipped)} resumed; "
+    if len(table):
+        print(format_table(table, spec.parameters))
+    asked = " and ".join(f for f, on in (("--keep-runs", args.keep_runs),
+                                         ("--analyze", args.analyze)) if on)
+    again = (f" ({len(result.again)} of them finished before, run again for {asked})"
+             if result.again else "")
+    print(f"{len(result.executed)} run(s) executed{again}, {len(result.skipped)} resumed; "
           f"{result.failed} of {len(table)} not ok")
     for _, row in table[table["status"] != "ok"].iterrows():
         print(f"  {row['run_id']} {row['status']}: {row['error']}")
     print(f"table: {result.out_dir / 'sweep.parquet'}" + (f", plot: {result.plot}" if result.plot else ""))
     return 1 if result.failed else 0
-

@@ -1,7 +1,9 @@
 """The plot of a sweep, ``sweep.png``: the final RMS impedance error (36) against the
-varied parameters (lines for one, heat maps for a grid of two, per run otherwise)."""
+varied parameters (lines for one, heat maps for a grid of two, per run otherwise), every
+axis with its unit (:func:`key_label`) and a title that says what was swept."""
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -10,13 +12,50 @@ from .outcome import JOINT_NAMES
 
 PLOT_FILE = "sweep.png"
 
+SHOWN_JOINTS = ("z1", "θ2", "θ3")
+"""The joints as the plot names them (the table's columns: :data:`JOINT_NAMES`)."""
 
-def plot_sweep(table, parameters, path) -> Path | None:
+KEY_UNITS = {
+    "trial.step_size": "s", "trial.samples": "samples", "trial.trials": "trials",
+    "controller.inertia": ("kg", "kg m²"), "controller.damping": ("N s/m", "N m s/rad"),
+    "controller.stiffness": ("N/m", "N m/rad"), "controller.k1": ("N s/m", "N m s/rad"),
+    "controller.a": "1/s", "controller.alpha": "1/s", "controller.beta": "-",
+    "controller.lead": "samples", "controller.torque_limit": ("N", "N m"),
+    "controller.divergence_bound": ("N", "N m"),
+    "trajectory.z_start": "m", "trajectory.z_depth": "m", "trajectory.z_down_time": "s",
+    "trajectory.z_up_time": "s", "trajectory.theta_move_time": "s",
+    "trajectory.theta2_start": "rad", "trajectory.theta2_end": "rad",
+    "trajectory.theta3_start": "rad", "trajectory.theta3_end": "rad",
+    "robot.m1": "kg", "robot.m2": "kg", "robot.m3": "kg", "robot.a2": "m", "robot.a3": "m",
+    "robot.gravity": "m/s²", "robot.viscous_friction": ("N s/m", "N m s/rad"),
+    "robot.coulomb_friction": ("N", "N m"), "robot.coulomb_velocity": "m/s",
+    "environment.contact_stiffness": "N/m", "environment.contact_height": "m",
+    "environment.contact_height_variation": "m", "environment.contact_damping": "N s/m",
+    "noise.position_std": ("m", "rad"), "noise.velocity_std": ("m/s", "rad/s"),
+    "noise.force_std": "N",
+}
+"""Units of the scenario keys (docs/scenario.md); a pair is (z1, θ2 and θ3)."""
+
+
+def key_label(key: str) -> str:
+    """An axis label for a swept key: ``controller.beta[1] (z1) [-]``,
+    ``environment.contact_stiffness [N/m]``; the key alone when its unit is not known."""
+    match = re.fullmatch(r"(.*?)\[(\d+)\]", key)
+    base, index = (match.group(1), int(match.group(2))) if match else (key, None)
+    unit = KEY_UNITS.get(base)
+    joint = f" ({SHOWN_JOINTS[index - 1]})" if index and 1 <= index <= 3 else ""
+    if isinstance(unit, tuple):
+        unit = unit[0] if index == 1 else unit[1] if index else f"{unit[0]} (z1), {unit[1]} (θ)"
+    return f"{key}{joint} [{unit}]" if unit else key
+
+
+def plot_sweep(table, parameters, path, name: str | None = None) -> Path | None:
     """Final RMS impedance error against the varied parameters.
 
     One varied parameter: lines (one per joint) over its values; two on a grid: a heat map
     per joint; otherwise (more parameters, or random samples): the final error per run.
-    Failed runs are marked with a cross. Returns ``path``, or ``None`` for an empty table.
+    Failed runs are marked with a cross. The title names the sweep (``name``) and what it
+    varied. Returns ``path``, or ``None`` for an empty table.
     """
     import matplotlib
     matplotlib.use("Agg")
@@ -26,7 +65,7 @@ def plot_sweep(table, parameters, path) -> Path | None:
     if table is None or not len(table):
         return None
     path = Path(path)
-    labels = ("z1 [N]", "θ2 [N m]", "θ3 [N m]")
+    labels = ("z1 [N]", "θ2 [N m]", "θ3 [N m]")   # the impedance error (36) per joint
     final = np.column_stack([table[f"rms_last_{j}"].to_numpy(dtype=float) for j in JOINT_NAMES])
     ok = (table["status"] == "ok").to_numpy()
     params = [p for p in parameters if p in table.columns]
@@ -40,7 +79,7 @@ def plot_sweep(table, parameters, path) -> Path | None:
         for j, ax in enumerate(axes):
             ax.plot(x[order][ok[order]], final[order, j][ok[order]], "o-", label="ok")
             _mark_failed(ax, x[~ok], final[~ok, j])
-            ax.set_xlabel(key)
+            ax.set_xlabel(key_label(key))
             if key not in numeric:
                 ax.set_xticks(x, table[key].astype(str), rotation=30)
             _log_y(ax, final[ok, j])
@@ -61,11 +100,12 @@ def plot_sweep(table, parameters, path) -> Path | None:
                         color="red" if failed_cell else "w", fontsize=14 if failed_cell else 8)
             ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs])
             ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys])
-            ax.set_xlabel(px)
-            ax.set_ylabel(py)
+            ax.set_xlabel(key_label(px))
+            ax.set_ylabel(key_label(py))
             if norm is None and finite.size and finite.max() - finite.min() < 1e-6 * finite.max():
                 im.set_clim(finite.min() * (1 - 1e-3), finite.max() * (1 + 1e-3))  # all alike
-            fig.colorbar(im, ax=ax, format=None if norm is not None else "%.4g")
+            fig.colorbar(im, ax=ax, format=None if norm is not None else "%.4g",
+                         label=f"RMS w, last trial {labels[j]}")
     else:
         x = table["index"].to_numpy(dtype=float)
         for j, ax in enumerate(axes):
@@ -79,7 +119,10 @@ def plot_sweep(table, parameters, path) -> Path | None:
             ax.set_ylabel(f"RMS w, last trial {labels[j]}")
             ax.grid(True, alpha=0.3)
     failed = int((~ok).sum())
-    fig.suptitle(f"{len(table)} runs, {failed} failed (×)" if failed else f"{len(table)} runs")
+    swept = ", ".join(key_label(p) for p in params) or "no parameter"
+    runs = f"{len(table)} runs, {failed} failed (×)" if failed else f"{len(table)} runs"
+    fig.suptitle(f"sweep {name + ': ' if name else ''}final RMS impedance error (36) over "
+                 f"{swept}; {runs}")
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path

@@ -44,7 +44,12 @@ class SweepResult:
     executed : list of str
         Run ids executed by this call (the others were resumed from the table).
     skipped : list of str
-        Run ids already finished in ``out_dir``.
+        Run ids already finished in ``out_dir`` (with what ``keep_runs`` and ``analyze`` ask
+        for), not run again.
+    again : list of str
+        Run ids finished in ``out_dir`` but run again (they are in ``executed`` too) because
+        they lack what this call asks for: their results folder (``keep_runs``) or their
+        analysis columns (``analyze``).
     interrupted : bool
         True if the sweep stopped early (Ctrl-C); the table has what finished.
     plot : Path or None
@@ -54,6 +59,7 @@ class SweepResult:
     out_dir: Path
     executed: list = field(default_factory=list)
     skipped: list = field(default_factory=list)
+    again: list = field(default_factory=list)
     interrupted: bool = False
     plot: Path | None = None
 
@@ -76,7 +82,8 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
     out_dir : path
         Sweep folder: ``sweep.parquet``, ``sweep.csv``, ``sweep.json`` (the plan),
         ``sweep.png`` and, with ``keep_runs``, ``runs/<run_id>/`` (``lic run`` folders).
-        Runs already finished there are skipped.
+        Runs already finished there are skipped, unless they lack what ``keep_runs`` or
+        ``analyze`` asks for: those are run again (``SweepResult.again``).
     workers : int, optional
         Worker processes of the local cluster (default: one per CPU).
     scheduler : str, optional
@@ -105,7 +112,9 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
     plan = plan_runs(spec)
     parameters = spec.parameters
     rows = resumable_rows(out_dir, plan)
-    skipped = [r.run_id for r in plan if r.run_id in rows and rows[r.run_id]["status"] in FINISHED]
+    finished = [r.run_id for r in plan if r.run_id in rows and rows[r.run_id]["status"] in FINISHED]
+    again = [i for i in finished if not _has_what_is_asked(rows[i], out_dir, keep_runs, analyze)]
+    skipped = [i for i in finished if i not in again]
     pending = [r for r in plan if r.run_id not in skipped]
     _write_plan(out_dir, spec, plan)
     options = {"engine": engine or spec.engine, "divergence_bound": spec.divergence_bound,
@@ -115,17 +124,33 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
     if build_dir and options["engine"] == "fmu":
         from ..build import build_fmus
         build_fmus(build_dir)  # up to date before workers share it
-    result = SweepResult(None, out_dir, skipped=skipped)
+    result = SweepResult(None, out_dir, skipped=skipped, again=again)
     if pending:
         try:
             _execute(pending, rows, options, out_dir, parameters, result, len(plan),
                      workers=workers, scheduler=scheduler, client=client, progress=progress)
         except BaseException as exc:  # Ctrl-C, a lost scheduler, ...: keep what finished
             result.interrupted = isinstance(exc, KeyboardInterrupt)
-            _finish(result, rows, plan, parameters)
+            _finish(result, rows, plan, spec)
             raise
-    _finish(result, rows, plan, parameters)
+    _finish(result, rows, plan, spec)
     return result
+
+
+def _has_what_is_asked(row: dict, out_dir: Path, keep_runs: bool, analyze: bool) -> bool:
+    """A finished row keeps its place in a resumed sweep only if it has what the call asks
+    for: its ``lic run`` folder (``keep_runs``) and its analysis columns (``analyze``)."""
+    if keep_runs and not (out_dir / RUNS_DIR / str(row["run_id"]) / "summary.json").exists():
+        return False
+    if analyze and not any(key.startswith("analysis.") and not _missing(value)
+                           for key, value in row.items()):
+        return False
+    return True
+
+
+def _missing(value) -> bool:
+    """An empty cell of a table read back (None, NaN)."""
+    return value is None or (isinstance(value, float) and value != value)
 
 
 def _write_plan(out_dir: Path, spec: SweepSpec, plan) -> None:
@@ -194,13 +219,15 @@ def _execute(pending, rows, options, out_dir, parameters, result, total, *, work
             cluster.close()
 
 
-def _finish(result: SweepResult, rows: dict, plan, parameters) -> None:
+def _finish(result: SweepResult, rows: dict, plan, spec: SweepSpec) -> None:
+    parameters = spec.parameters
     order = {r.run_id: r.index for r in plan}
     kept = [rows[i] for i in order if i in rows]
     write_table(result.out_dir, kept, parameters)
     result.table = table_frame(kept, parameters)
     try:
-        result.plot = plot_sweep(result.table, parameters, result.out_dir / PLOT_FILE)
+        result.plot = plot_sweep(result.table, parameters, result.out_dir / PLOT_FILE,
+                                 name=spec.name)
     except Exception as exc:  # noqa: BLE001 - a plot never loses the table
         import warnings
         warnings.warn(f"sweep plot not written: {exc}", stacklevel=2)
