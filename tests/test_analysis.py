@@ -346,7 +346,7 @@ def test_sufficient_condition_reports_ls_and_the_k1_that_meets_them(default_repo
 
 
 def test_cli_json_table_and_plot(tmp_path, capsys):
-    assert main(["analyze", "--json", "--trials", "3"]) == 0
+    assert main(["analyze", "--json", "--horizon", "3"]) == 0
     doc = json.loads(capsys.readouterr().out)
     for joint in an.JOINTS:
         for mode in ("free", "contact"):
@@ -355,7 +355,7 @@ def test_cli_json_table_and_plot(tmp_path, capsys):
                         "closed_loop_stable", "verdict"):
                 assert key in e
     png = tmp_path / "gain.png"
-    assert main(["analyze", "--trials", "2", "--stiffness", "5e4", "--plot", str(png)]) == 0
+    assert main(["analyze", "--horizon", "2", "--stiffness", "5e4", "--plot", str(png)]) == 0
     out = capsys.readouterr().out
     assert "contact@50000" in out and "monotonic" in out
     assert png.stat().st_size > 10_000

@@ -198,7 +198,7 @@ def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str,
     for i in range(3):
         left, right = axes[i]
         curves = {k: signal(run.data[k])[:, i] * scales[i] for k in run.trials}
-        start = _start_transient(curves)
+        start = start_transient(curves)
         for k, y in curves.items():
             left.plot(t, y, lw=1.7 if k == run.last else 1.0, color=colours[k],
                       label=f"trial {k}", zorder=3 if k == run.last else 2)
@@ -313,7 +313,7 @@ def _rms_per_trial(run: _Run, path: Path) -> Path:
 
 # -- pieces ------------------------------------------------------------------------------
 
-def _start_transient(curves: dict) -> int:
+def start_transient(curves: dict) -> int:
     """Samples at the start of a trial in which the curves go far beyond their bulk (trial
     0's feedback-only start: the z axis released under gravity), or 0.
 

@@ -16,7 +16,7 @@ SHOWN_JOINTS = ("z1", "θ2", "θ3")
 """The joints as the plot names them (the table's columns: :data:`JOINT_NAMES`)."""
 
 KEY_UNITS = {
-    "trial.step_size": "s", "trial.samples": "samples", "trial.trials": "trials",
+    "trial.step_size": "s", "trial.samples": "samples", "trial.trials": "trials", "trial.seed": "",
     "controller.inertia": ("kg", "kg m²"), "controller.damping": ("N s/m", "N m s/rad"),
     "controller.stiffness": ("N/m", "N m/rad"), "controller.k1": ("N s/m", "N m s/rad"),
     "controller.a": "1/s", "controller.alpha": "1/s", "controller.beta": "-",
@@ -29,12 +29,13 @@ KEY_UNITS = {
     "robot.m1": "kg", "robot.m2": "kg", "robot.m3": "kg", "robot.a2": "m", "robot.a3": "m",
     "robot.gravity": "m/s²", "robot.viscous_friction": ("N s/m", "N m s/rad"),
     "robot.coulomb_friction": ("N", "N m"), "robot.coulomb_velocity": "m/s",
+    "robot.substeps": "RK4 steps per sample",
     "environment.contact_stiffness": "N/m", "environment.contact_height": "m",
     "environment.contact_height_variation": "m", "environment.contact_damping": "N s/m",
     "noise.position_std": ("m", "rad"), "noise.velocity_std": ("m/s", "rad/s"),
     "noise.force_std": "N",
 }
-"""Units of the scenario keys (docs/scenario.md); a pair is (z1, θ2 and θ3)."""
+"""Units of the scenario keys (docs/scenario.md); a pair is (z1, θ2 and θ3); "" for none."""
 
 
 def key_label(key: str) -> str:
