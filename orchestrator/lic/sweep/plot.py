@@ -71,19 +71,18 @@ def plot_sweep(table, parameters, path, name: str | None = None) -> Path | None:
     ok = (table["status"] == "ok").to_numpy()
     params = [p for p in parameters if p in table.columns]
     numeric = [p for p in params if _numeric(table[p])]
-    fig, axes = plt.subplots(1, 3, figsize=(14, 4.2))
-    fig.subplots_adjust(left=0.06, right=0.95, bottom=0.16, top=0.84, wspace=0.42)
+    fig, axes = plt.subplots(1, 3, figsize=(14, 4.6), layout="constrained")
     if len(params) == 1:
         key = params[0]
         x = table[key].to_numpy(dtype=float) if key in numeric else np.arange(len(table))
         order = np.argsort(x, kind="stable")
         for j, ax in enumerate(axes):
             ax.plot(x[order][ok[order]], final[order, j][ok[order]], "o-", label="ok")
-            _mark_failed(ax, x[~ok], final[~ok, j])
             ax.set_xlabel(key_label(key))
             if key not in numeric:
                 ax.set_xticks(x, table[key].astype(str), rotation=30)
             _log_y(ax, final[ok, j])
+            _mark_failed(ax, x[~ok], final[~ok, j])
     elif len(params) == 2 and set(params) <= set(numeric) and _is_grid(table, params):
         px, py = params
         xs, ys = np.unique(table[px].to_numpy(float)), np.unique(table[py].to_numpy(float))
@@ -111,9 +110,9 @@ def plot_sweep(table, parameters, path, name: str | None = None) -> Path | None:
         x = table["index"].to_numpy(dtype=float)
         for j, ax in enumerate(axes):
             ax.plot(x[ok], final[ok, j], "o", label="ok")
-            _mark_failed(ax, x[~ok], final[~ok, j])
             ax.set_xlabel("run index (see the table for its parameters)")
             _log_y(ax, final[ok, j])
+            _mark_failed(ax, x[~ok], final[~ok, j])
     for j, ax in enumerate(axes):
         ax.set_title(f"final RMS impedance error, {labels[j]}")
         if len(params) != 2 or not ax.images:
@@ -124,6 +123,10 @@ def plot_sweep(table, parameters, path, name: str | None = None) -> Path | None:
     runs = f"{len(table)} runs, {failed} failed (×)" if failed else f"{len(table)} runs"
     fig.suptitle(f"sweep {name + ': ' if name else ''}final RMS impedance error (36) over "
                  f"{swept}; {runs}")
+    handles, names = axes[0].get_legend_handles_labels()
+    if "failed" in names:   # under the axes, never over the data
+        fig.legend(handles, names, loc="outside lower center", ncol=len(names), fontsize=8,
+                   frameon=False)
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
@@ -144,13 +147,21 @@ def _mark_failed(ax, x, y):
     if len(x):
         y = np.where(np.isfinite(y), y, np.nan)
         base = ax.get_ylim()[0] if ax.lines else 1.0
-        ax.plot(x, np.where(np.isnan(y), base, y), "rx", markersize=10, label="failed")
-        ax.legend(fontsize=8)
+        ax.plot(x, np.where(np.isnan(y), base, y), "rx", markersize=10, label="failed",
+                clip_on=False)
+        ax.set_ylim(bottom=base)
 
 
 def _log_y(ax, values):
+    """A log scale for values over more than a factor 20; values alike to 1e-6 on a band of
+    ±0.1 % around them (their round-off would otherwise fill the axis with digits)."""
     ax.ticklabel_format(axis="y", useOffset=False)
     values = np.asarray(values, dtype=float)
     values = values[np.isfinite(values) & (values > 0)]
     if values.size and values.max() / values.min() > 20:
         ax.set_yscale("log")
+    elif values.size and values.max() - values.min() <= 1e-6 * values.max():
+        middle = float(np.mean(values))
+        ax.set_ylim(middle * (1 - 1e-3), middle * (1 + 1e-3))
+        ax.text(0.02, 0.04, "all runs alike (to 1e-6)", transform=ax.transAxes, fontsize=8,
+                color="0.3")
