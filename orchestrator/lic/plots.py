@@ -210,7 +210,8 @@ def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str,
         note = _clip_start(right, t, {run.last: y}, start, units[i])
         right.set_title("; ".join(filter(None, (f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {units[i]}",
                                                 note))), fontsize=8, loc="left", color="0.3")
-        left.set_ylabel(f"{symbol}  {JOINTS[i]} [{units[i]}]")
+        for ax in (left, right):
+            ax.set_ylabel(f"{symbol}  {JOINTS[i]} [{units[i]}]")
         for ax in (left, right):
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
