@@ -6,8 +6,8 @@ Per sample ``j`` (inputs measured at ``t_j``, output held over ``[t_j, t_{j+1})`
 2. ``z = a e + ė + y`` (15);
 3. ``T = k1 z + m_k[j]`` (13) with (22);
 4. ``y <- exp(-α h) y + (1 - exp(-α h))/α (L_p e + L_v ė + L_r F)`` (16), zero-order hold;
-5. ``z`` is recorded; after the last sample ``N - 1`` the update (14) with the lead gives
-   ``m_{k+1}``, which is committed to the :class:`~lic_controller.memory.MemoryStore` (and its
+5. ``z`` is recorded; after the last sample ``N - 1`` the update (14) with the lead (and
+   the Q-filter over the whole trial, if ``q_cutoff > 0``) gives ``m_{k+1}``, which is committed to the :class:`~lic_controller.memory.MemoryStore` (and its
    file). A trial that does not reach its last sample commits nothing.
 
 Faults. A non-finite input (``X, Ẋ, F, X_d, Ẋ_d``), a non-finite result, or a position error
@@ -30,6 +30,7 @@ from .learning import learning_update
 from .memory import LearnedProfile, MemoryStore, default_store, gains_record
 from .parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance, TrialGrid,
                          check_configuration)
+from .qfilter import QFilter
 from .reference import ReferenceTrajectory
 
 
@@ -122,6 +123,8 @@ class LearningImpedanceController:
                                                self.gamma * self.lr)
         _require_finite_gains(np.concatenate([self.lp, self.lv, self.lr, self.phi, self._glp,
                                               self._glv, self._glr, gains.learning_gain]))
+        self.q_filter = (QFilter(gains.q_cutoff, gains.q_order, grid.step_size)
+                         if gains.filters_update else None)
         if reference is not None:
             xd, xd_dot, _ = reference.sample(grid.times())
             self._xd, self._xd_dot = xd, xd_dot
@@ -263,7 +266,7 @@ class LearningImpedanceController:
         profile = self.profile
         if self.learning:
             feedforward = learning_update(profile.feedforward, self.z_record,
-                                          self.gains.learning_gain, self.gains.lead)
+                                          self.gains.learning_gain, self.gains.lead, self.q_filter)
             if self._t_max is not None:  # anti-windup: no feedforward beyond the torque limit
                 feedforward = np.clip(feedforward, -self._t_max, self._t_max)
             updates = profile.updates + 1

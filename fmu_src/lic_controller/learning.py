@@ -11,6 +11,13 @@ update here leads by ``lead`` samples,
 
 so that with ``lead = 1`` the diagonal becomes ``1 - β k1 h / M`` (less than one). The last
 ``lead`` samples use the last recorded ``z`` (there is no later sample in the trial).
+
+With a Q-filter (:class:`~lic_controller.qfilter.QFilter`) the updated profile is filtered
+over the whole trial, zero-phase, before it is used:
+
+    m_{k+1} = Q (m_k + β k1 z_k[· + lead]);
+
+without one (``q_cutoff = 0``) the update is (14) with the lead, bit for bit.
 """
 from __future__ import annotations
 
@@ -22,7 +29,7 @@ def lead_indices(samples: int, lead: int) -> np.ndarray:
     return np.minimum(np.arange(samples) + lead, samples - 1)
 
 
-def learning_update(m, z, learning_gain, lead: int):
+def learning_update(m, z, learning_gain, lead: int, q_filter=None):
     """Return ``m_{k+1}`` from ``m_k`` and the trial's ``z_k`` by (14) with a lead.
 
     Parameters
@@ -35,6 +42,8 @@ def learning_update(m, z, learning_gain, lead: int):
         ``β k1`` per joint.
     lead : int
         Lead in samples (>= 0).
+    q_filter : QFilter, optional
+        The Q-filter applied to the updated profile (None or inactive: none).
 
     Returns
     -------
@@ -43,4 +52,7 @@ def learning_update(m, z, learning_gain, lead: int):
     """
     m = np.asarray(m, dtype=float)
     z = np.asarray(z, dtype=float)
-    return m + np.asarray(learning_gain, dtype=float) * z[lead_indices(m.shape[0], lead)]
+    updated = m + np.asarray(learning_gain, dtype=float) * z[lead_indices(m.shape[0], lead)]
+    if q_filter is not None and q_filter.active:
+        updated = q_filter.apply(updated)
+    return updated

@@ -157,8 +157,7 @@ class LearnedProfile:
 
 
 def gains_record(gains: LearningGains) -> dict:
-    return {"k1": gains.k1.tolist(), "a": gains.a.tolist(), "alpha": gains.alpha.tolist(),
-            "beta": gains.beta.tolist(), "lead": int(gains.lead)}
+    return gains.record()
 
 
 def _checksum(body: dict) -> str:

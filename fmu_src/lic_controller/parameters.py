@@ -8,7 +8,9 @@ Symbols are the paper's (Cheah & Wang):
   ``k1 > 0``, ``a > 0``, ``alpha > 0``, ``beta`` in ``(0, 2)``; with them
   ``K_p = a k1``, ``K_v = K_y = k1``;
 * the trial's sample grid: sample period ``h`` [s] and number of samples ``N``;
-* the learning lead in samples (see :mod:`lic_controller.learning`).
+* the learning lead in samples (see :mod:`lic_controller.learning`) and the optional
+  Q-filter of the update (``q_cutoff`` [Hz] per joint, ``q_order``; see
+  :mod:`lic_controller.qfilter`).
 
 Every check raises :class:`ParameterError`, whose message names the parameter, the value
 and the allowed range.
@@ -149,6 +151,12 @@ class LearningGains:
         Learning rate ``β`` of (14), in (0, 2).
     lead : int
         Samples by which the update (14) leads, ``m_{k+1}[j] = m_k[j] + β k1 z_k[j+lead]``, >= 0.
+    q_cutoff : array_like, shape (n,)
+        Cut-off of the Q-filter of the update, ``m_{k+1} = Q(m_k + β k1 z_k[· + lead])``
+        [Hz], per joint; 0 (the default) = no Q-filter on that joint, the paper's (14)
+        exactly. Below the Nyquist frequency ``1/(2h)`` (:func:`check_configuration`).
+    q_order : int
+        Butterworth order of one pass of the zero-phase Q-filter, in [1, 8].
     """
 
     k1: np.ndarray
@@ -156,6 +164,8 @@ class LearningGains:
     alpha: np.ndarray
     beta: np.ndarray
     lead: int = 1
+    q_cutoff: np.ndarray = 0.0
+    q_order: int = 2
 
     def __post_init__(self):
         n = np.size(self.k1)
@@ -164,6 +174,12 @@ class LearningGains:
         object.__setattr__(self, "alpha", require_positive("alpha", self.alpha, n))
         object.__setattr__(self, "beta", require_open_interval("beta", self.beta, n, 0.0, 2.0))
         object.__setattr__(self, "lead", require_int("lead", self.lead, 0, 1000))
+        q = as_vector("q_cutoff", self.q_cutoff, n)
+        if np.any(q < 0.0):
+            raise ParameterError("q_cutoff", _show(q), "every entry 0 (no Q-filter) or a "
+                                 "cut-off > 0 Hz below the Nyquist frequency 1/(2h)")
+        object.__setattr__(self, "q_cutoff", q)
+        object.__setattr__(self, "q_order", require_int("q_order", self.q_order, 1, 8))
 
     @property
     def n(self) -> int:
@@ -183,6 +199,25 @@ class LearningGains:
     def learning_gain(self) -> np.ndarray:
         """``β K_v = β k1``, the gain of the update (14) (the paper's ``L`` of (35))."""
         return self.beta * self.k1
+
+    @property
+    def filters_update(self) -> bool:
+        """Whether the update has a Q-filter on any joint."""
+        return bool(np.any(self.q_cutoff > 0.0))
+
+    def record(self) -> dict:
+        """What a learned profile records of the law it was learned with (JSON-ready).
+
+        ``k1, a, alpha, beta, lead``; with a Q-filter also ``q_cutoff`` and ``q_order``.
+        Without one the record is exactly the one of the paper's update, so a profile
+        learned without Q matches it whichever version of the controller wrote it.
+        """
+        out = {"k1": self.k1.tolist(), "a": self.a.tolist(), "alpha": self.alpha.tolist(),
+               "beta": self.beta.tolist(), "lead": int(self.lead)}
+        if self.filters_update:
+            out["q_cutoff"] = self.q_cutoff.tolist()
+            out["q_order"] = int(self.q_order)
+        return out
 
 
 @dataclass(frozen=True)
@@ -273,7 +308,8 @@ def check_configuration(target: TargetImpedance, gains: LearningGains, grid: Tri
     """Checks that span several parameter groups; raises :class:`ParameterError`.
 
     * every group has the same number of joints (``joints`` if given);
-    * the lead of (14) is shorter than the trial: ``0 <= lead <= N - 1``.
+    * the lead of (14) is shorter than the trial: ``0 <= lead <= N - 1``;
+    * the Q-filter's cut-off is below the Nyquist frequency: ``q_cutoff < 1/(2h)``.
     """
     n = target.n if joints is None else joints
     for name, size in (("M_m", target.n), ("k1", gains.n),
@@ -283,6 +319,11 @@ def check_configuration(target: TargetImpedance, gains: LearningGains, grid: Tri
     if gains.lead >= grid.samples:
         raise ParameterError("lead", gains.lead, f"an integer in [0, {grid.samples - 1}] "
                                                  f"(shorter than the trial of {grid.samples} samples)")
+    nyquist = 0.5 / grid.step_size
+    if np.any(gains.q_cutoff >= nyquist):
+        raise ParameterError("q_cutoff", _show(gains.q_cutoff),
+                             f"every entry 0 (no Q-filter) or a cut-off in Hz in (0, {nyquist:g}) "
+                             f"(below the Nyquist frequency 1/(2h) of h = {grid.step_size:g} s)")
 
 
 def paper_target_impedance() -> TargetImpedance:
