@@ -9,8 +9,9 @@ def quantize(value: float, resolution: float) -> float:
 
     ``floor(value / r + 1/2) · r``: the count nearest to the position, times the resolution
     [m or rad]; the error is uniform in ``[-r/2, r/2)`` (standard deviation ``r/√12``).
+    A value that is not finite is returned as it is (the controller refuses it).
     """
-    if resolution <= 0.0:
+    if resolution <= 0.0 or not math.isfinite(value):
         return value
     return math.floor(value / resolution + 0.5) * resolution
 
