@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from lic_controller.controller import LearningImpedanceController
+from lic_controller.controller import LearningImpedanceController, SignalError
 from lic_controller.law import impedance_error, rms
 from lic_controller.memory import MemoryStore
 from lic_controller.parameters import (LearningGains, TrialGrid, paper_gains, paper_grid,
@@ -77,11 +77,18 @@ class TrialResult:
     signals: dict | None = None
 
 
+class Trials(list):
+    """The TrialResults of a run; ``failure`` is ``(trial, message)`` if a trial was stopped."""
+
+    failure = None
+
+
 def run(setup: Setup, trials: int, keep=(), progress: bool = False, controller=None):
-    """Run ``trials`` trials; returns (list of TrialResult, controller).
+    """Run ``trials`` trials; returns (Trials, controller).
 
     ``keep``: trial indices whose time series are kept (X, Xdot, Xddot, F, T, m, z, w and the
-    measured X, Xdot, F).
+    measured X, Xdot, F). A trial the controller stops (a non-finite signal: the run
+    diverged) ends the run; ``Trials.failure`` says which and why.
     """
     heights = setup.contact_heights(trials)
     g = setup.grid
@@ -91,7 +98,7 @@ def run(setup: Setup, trials: int, keep=(), progress: bool = False, controller=N
     c = controller or LearningImpedanceController(setup.target, setup.gains, g, setup.reference,
                                                   learning=setup.learning, key="research",
                                                   store=store, **setup.controller_options)
-    out = []
+    out = Trials()
     t0 = time.perf_counter()
     for k in range(trials):
         if k:
@@ -102,16 +109,22 @@ def run(setup: Setup, trials: int, keep=(), progress: bool = False, controller=N
         sensors = SensorModel(setup.sensors, h, setup.seed, k, samples)
         X, V, A, F, T, M, Z = (np.zeros((samples, 3)) for _ in range(7))
         XM, VM, FM = (np.zeros((samples, 3)) for _ in range(3))
-        for j in range(samples):
-            x, v, f = plant.q, plant.qd, plant.force
-            X[j], V[j], F[j] = x, v, f
-            mx, mv, mf = sensors.measure(j, x, v, f)
-            XM[j], VM[j], FM[j] = mx, mv, mf
-            tau, z, m = c.step(mx, mv, mf)
-            T[j], Z[j], M[j] = tau, z, m
-            plant.set_torque(tau)
-            A[j] = plant.acceleration
-            plant.step(h)
+        try:
+            for j in range(samples):
+                x, v, f = plant.q, plant.qd, plant.force
+                X[j], V[j], F[j] = x, v, f
+                mx, mv, mf = sensors.measure(j, x, v, f)
+                XM[j], VM[j], FM[j] = mx, mv, mf
+                tau, z, m = c.step(mx, mv, mf)
+                T[j], Z[j], M[j] = tau, z, m
+                plant.set_torque(tau)
+                A[j] = plant.acceleration
+                plant.step(h)
+        except SignalError as exc:
+            out.failure = (k, str(exc))
+            if progress:
+                print(f"  trial {k} stopped: {str(exc)[:160]}", flush=True)
+            break
         w = impedance_error(setup.target, xd - X, xd_dot - V, xd_ddot - A, F)
         am = np.vstack([np.diff(VM, axis=0) / h, np.zeros((1, 3))])
         wm = impedance_error(setup.target, xd - XM, xd_dot - VM, xd_ddot - am, FM)

@@ -1,21 +1,16 @@
-"""The Q-filter core (numpy only) against scipy's Butterworth design and sosfiltfilt,
-and the learning update m_{k+1} = Q(m_k + βk1 z_k[lead]) in the controller."""
+"""The Q-filter core (numpy only) against scipy's Butterworth design and sosfiltfilt, and
+the learning update m_{k+1} = Q(m_k + βk1 z_k[lead]) (the controller: test_learning_options)."""
 from __future__ import annotations
-
-import json
 
 import numpy as np
 import pytest
 import scipy.signal as sig
 
-from lic_controller.controller import LearningImpedanceController
 from lic_controller.learning import learning_update
-from lic_controller.memory import MemoryStore, read_profile_file
-from lic_controller.parameters import (LearningGains, ParameterError, TrialGrid, check_configuration,
-                                       paper_gains, paper_grid, paper_target_impedance)
+from lic_controller.parameters import (LearningGains, ParameterError, check_configuration,
+                                       paper_grid, paper_target_impedance)
 from lic_controller.qfilter import (QFilter, butterworth_sos, default_padlen, forward_backward,
                                     sos_steady_state, zero_phase_response)
-from lic_controller.reference import ReferenceTrajectory
 
 H = 1.0 / 244.0
 ORDERS = (1, 2, 3, 4)
@@ -129,45 +124,3 @@ def test_learning_update_with_q_is_q_of_the_paper_update():
     for j, col in enumerate(q.apply(plain).T):
         ref = sig.sosfiltfilt(sig.butter(2, q.cutoff[j], fs=1 / H, output="sos"), plain[:, j])
         np.testing.assert_allclose(col, ref, atol=1e-12 * np.max(np.abs(plain)))
-
-
-def _run_trials(gains, trials, memory_file=""):
-    grid = TrialGrid(H, 300)
-    store = MemoryStore()
-    reference = ReferenceTrajectory(z_down_time=0.4, z_up_time=0.8, theta_move_time=1.0)
-    c = LearningImpedanceController(paper_target_impedance(), gains, grid, reference, key="q",
-                                    store=store, memory_file=memory_file)
-    rng = np.random.default_rng(11)
-    x0 = np.array(reference.initial_position())
-    for k in range(trials):
-        if k:
-            c.next_trial()
-        for j in range(grid.samples):
-            c.step(x0 + 1e-3 * rng.normal(size=3), 1e-2 * rng.normal(size=3), np.zeros(3))
-    return store.peek("q").feedforward, c
-
-
-def test_controller_with_q_off_learns_exactly_the_paper_update():
-    base = paper_gains()
-    off = LearningGains(base.k1, base.a, base.alpha, base.beta, base.lead, q_cutoff=0.0, q_order=4)
-    m_base, _ = _run_trials(base, 3)
-    m_off, _ = _run_trials(off, 3)
-    assert np.array_equal(m_base, m_off)
-    assert off.record() == base.record() == {"k1": [100.0, 12.0, 12.0], "a": base.a.tolist(),
-                                             "alpha": [1.0, 4.0, 4.0], "beta": [1.5, 1.0, 1.0],
-                                             "lead": 1}
-
-
-def test_controller_commits_the_filtered_update(tmp_path):
-    base = paper_gains()
-    gains = LearningGains(base.k1, base.a, base.alpha, base.beta, base.lead,
-                          q_cutoff=[3.0, 5.0, 5.0], q_order=2)
-    path = str(tmp_path / "memory.json")
-    m, c = _run_trials(gains, 1, memory_file=path)
-    expected = learning_update(np.zeros_like(m), c.z_record, gains.learning_gain, 1, c.q_filter)
-    np.testing.assert_array_equal(m, expected)
-    # the memory file records the Q it was learned with
-    profile = read_profile_file(path)
-    assert profile.gains["q_cutoff"] == [3.0, 5.0, 5.0] and profile.gains["q_order"] == 2
-    assert json.load(open(path))["gains"]["q_order"] == 2
-    c.store.release("q")
