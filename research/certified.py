@@ -26,7 +26,9 @@ polynomial), so
 
     ||G||₂ <= max_i σ_max(a(θ_i)) + K π / M + ||E||₂.
 
-``M`` is raised (a power of two, up to ``2**24``) until ``K π / M`` is below ``tolerance``.
+``M`` is a power of two (at least ``2**16``, at most ``2**24``) with ``K π / M`` below
+``tolerance``; by default the tolerance is a tenth of the distance of the coarse bound to 1,
+so the verdict "monotonic" (bound < 1) is decided at little cost away from 1.
 """
 from __future__ import annotations
 
@@ -41,7 +43,7 @@ def _blocks(markov) -> np.ndarray:
 
 
 def toeplitz_norm_bound(markov, learning_gain, lead: int, delay: int,
-                        tolerance: float = 1e-6, max_points: int = 1 << 24) -> dict:
+                        tolerance: float | None = None, max_points: int = 1 << 24) -> dict:
     """An upper bound of ``||G||₂`` for the lifted learning map (see the module docstring).
 
     Parameters
@@ -52,8 +54,8 @@ def toeplitz_norm_bound(markov, learning_gain, lead: int, delay: int,
         ``βk1`` (``Λ``).
     lead, delay : int
         Lead ``λ`` of the update and the loop delay (first ``k`` with ``H_k ≠ 0``).
-    tolerance : float
-        Largest allowed grid term ``K π / M``.
+    tolerance : float, optional
+        Largest allowed grid term ``K π / M`` (default: adaptive, see the module docstring).
 
     Returns
     -------
@@ -79,14 +81,21 @@ def toeplitz_norm_bound(markov, learning_gain, lead: int, delay: int,
     coef[ms == 0] += np.eye(p)
     norms = np.linalg.norm(coef, ord=2, axis=(1, 2)) if p > 1 else np.abs(coef[:, 0, 0])
     lipschitz = float(np.sum(np.abs(ms) * np.where(ms == 0, 0.0, norms)))
-    points = 1 << max(10, int(math.ceil(math.log2(max(2 * ms.size, lipschitz * math.pi / tolerance, 1.0)))))
-    points = min(points, max_points)
-    # a(θ_i) = Σ t_m e^{j m θ_i}, θ_i = 2π i / M: an FFT of the coefficients placed at m mod M
-    placed = np.zeros((points, p, p), dtype=complex)
-    np.add.at(placed, ms % points, coef)
-    values = np.fft.ifft(placed, axis=0) * points
-    sig = np.linalg.svd(values, compute_uv=False)[:, 0] if p > 1 else np.abs(values[:, 0, 0])
-    grid_max = float(np.max(sig))
+    def evaluate(points):
+        # a(θ_i) = Σ t_m e^{j m θ_i}, θ_i = 2π i / M: an FFT of the coefficients at m mod M
+        placed = np.zeros((points, p, p), dtype=complex)
+        np.add.at(placed, ms % points, coef)
+        values = np.fft.ifft(placed, axis=0) * points
+        sig = np.linalg.svd(values, compute_uv=False)[:, 0] if p > 1 else np.abs(values[:, 0, 0])
+        return float(np.max(sig))
+
+    points = 1 << max(16, int(math.ceil(math.log2(2 * ms.size))))
+    grid_max = evaluate(points)
+    tol = tolerance if tolerance is not None else max(1e-9, 0.1 * abs(1.0 - grid_max))
+    want = 1 << int(math.ceil(math.log2(max(lipschitz * math.pi / tol, 1.0))))
+    if want > points:
+        points = min(want, max_points)
+        grid_max = evaluate(points)
     grid_term = lipschitz * math.pi / points
     # the clamp: S maps m[N-1-λ .. N-1] onto z[N-1]; the Toeplitz part counted only m[N-1-λ]
     clamp = 0.0

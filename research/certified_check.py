@@ -1,6 +1,6 @@
 """Item (d): the certified verdict on the cases where power iteration says "monotonic".
 
-    python research/certified_check.py [K_S ...]
+    python research/certified_check.py [--no-svd] [K_S ...]
 
 For the z axis in contact with each K_s (default 3.4e4, 3.45e4, 3.5e4 N/m, the issue's
 cases) and for the default modes: ||G|| by lic's power iteration (a lower bound), by a
@@ -17,7 +17,9 @@ from lic.scenario import default_scenario
 
 from certified import toeplitz_norm_bound
 
-stiff = [float(v) for v in sys.argv[1:]] or [3.4e4, 3.45e4, 3.5e4]
+args = [a for a in sys.argv[1:] if a != "--no-svd"]
+with_svd = "--no-svd" not in sys.argv[1:]
+stiff = [float(v) for v in args] or [3.4e4, 3.45e4, 3.5e4]
 sc = default_scenario()
 cases = [("z1", 0, Mode("free", 0.0)), ("z1", 0, Mode("contact", 5000.0)),
          ("theta2", 1, Mode("free", 0.0)), ("theta3", 2, Mode("free", 0.0))]
@@ -31,7 +33,7 @@ for name, j, mode in cases:
     lifted = LiftedLearning(markov, lg, sc.gains.lead, loops["delay"])
     power = float(lifted.power_norms(1)[0])
     t0 = time.perf_counter()
-    exact = float(np.linalg.norm(lifted.matrix(), 2))
+    exact = float(np.linalg.norm(lifted.matrix(), 2)) if with_svd else float("nan")
     t_svd = time.perf_counter() - t0
     t0 = time.perf_counter()
     cert = toeplitz_norm_bound(markov, lg, sc.gains.lead, loops["delay"])

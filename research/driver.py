@@ -101,7 +101,7 @@ def run(setup: Setup, trials: int, keep=(), progress: bool = False, controller=N
     out = Trials()
     t0 = time.perf_counter()
     for k in range(trials):
-        if k:
+        if k or controller is not None:   # a given controller goes on with its next trial
             c.next_trial()
         env = EnvironmentParameters(setup.environment.contact_stiffness, float(heights[k]),
                                     setup.environment.contact_damping)

@@ -371,6 +371,51 @@ def noise_floor(loop: SampledLoop, variances: np.ndarray, learning_gain, lead: i
     return out
 
 
+def bias_error(loop: SampledLoop, bias) -> dict:
+    """The constant true impedance error a constant force-sensor bias ``b`` leaves (DC).
+
+    A bias repeats from trial to trial, so learning treats it as part of the disturbance:
+    at DC (where ``Q = 1``) the converged ``m`` cancels its effect on the measured ``z``,
+    ``m_∞ = -P(1)⁻¹ N_z,f(1) b``, and the true error is
+    ``w = (N_w,f(1) - W(1) P(1)⁻¹ N_z,f(1)) b`` -- the controller realises the target
+    impedance for the force it measures. Without learning it is ``N_w,f(1) b``.
+    Returns ``{"learning": (p,), "feedback": (p,)}`` [N, N m].
+    """
+    dc = np.array([0.0])
+    b = np.asarray(bias, dtype=float)
+    P = loop.response(dc, "z", "m")[0].real
+    W = loop.response(dc, "w", "m")[0].real
+    nz = loop.response(dc, "z", "n_f")[0].real @ b
+    nw = loop.response(dc, "w", "n_f")[0].real @ b
+    return {"learning": nw - W @ np.linalg.solve(P, nz), "feedback": nw}
+
+
+def disturbance_floor(loop: SampledLoop, dz, dw, std: float, learning_gain, lead: int,
+                      q_filter, idx, omega=None) -> dict:
+    """Mean-square of the true impedance error that a non-repeating disturbance leaves.
+
+    The trial-0 responses change with a parameter that varies from trial to trial
+    independently (the contact height ``X_s``, uniform in ``±variation``: ``std =
+    variation/√3``) by ``δz = dz δX_s``, ``δw = dw δX_s`` (``dz, dw``: the sensitivities,
+    shape (N, p), from two trial-0 runs). Per frequency, with the periodograms
+    ``S_d = std² |DFT(dz)|² / N`` (and ``S_dw`` of ``dw``): ``S_m = A S_m Aᴴ + E S_d Eᴴ``,
+    ``S_w = W S_m Wᴴ + S_dw``. Returns ``{"learning": (p,), "feedback": (p,)}``.
+    """
+    omega = frequency_grid(loop.step_size) if omega is None else np.asarray(omega)
+    n = dz.shape[0]
+    h = loop.step_size
+    basis = np.exp(-1j * np.outer(omega * h, np.arange(n)))          # (F, N)
+    fz = basis @ np.asarray(dz, dtype=float) / math.sqrt(n)            # (F, p)
+    fw = basis @ np.asarray(dw, dtype=float) / math.sqrt(n)
+    sd = std ** 2 * fz[:, :, None] * np.conj(fz[:, None, :])
+    sdw = std ** 2 * np.real(fw * np.conj(fw))
+    amap, E = learning_map(loop, learning_gain, lead, q_filter, idx, omega)
+    W = loop.response(omega, "w", "m")
+    sm = _lyapunov(amap, E @ sd @ np.conj(np.swapaxes(E, 1, 2)))
+    sw = np.real(np.diagonal(W @ sm @ np.conj(np.swapaxes(W, 1, 2)), axis1=1, axis2=2)) + sdw
+    return {"learning": np.mean(sw, axis=0), "feedback": np.mean(sdw, axis=0)}
+
+
 def predicted_floor(setup, sensors: SensorParameters, q_filter=None, times=None,
                     coulomb: str = "auto", master: str = "gauss-seidel") -> dict:
     """The noise part of the true RMS impedance error per joint, frozen-time averaged.
@@ -393,8 +438,9 @@ def predicted_floor(setup, sensors: SensorParameters, q_filter=None, times=None,
     -------
     dict
         ``learning`` and ``feedback`` (learning off): ``[z1, θ2, θ3]`` [N, N m], the square
-        root of the noise mean-square averaged over ``times``; ``fallback``: the instants
-        and groups taken without the Coulomb slope.
+        root of the mean-square averaged over ``times`` of the noise (:func:`noise_floor`)
+        and of the force-sensor bias's constant error (:func:`bias_error`); ``fallback``:
+        the instants and groups taken without the Coulomb slope.
     """
     g = setup.grid
     times = np.linspace(0.5, g.duration - 0.5, 36) if times is None else np.asarray(times)
@@ -413,8 +459,11 @@ def predicted_floor(setup, sensors: SensorParameters, q_filter=None, times=None,
                     break
             if cm != modes[0]:
                 fallback.append((float(t), name))
+            bias = np.array([sensors.force_bias[i] if sensors.force_measured[i] else 0.0
+                             for i in idx])
+            be = bias_error(loop, bias) if np.any(bias) else {"learning": 0.0, "feedback": 0.0}
             for key in acc:
-                acc[key][list(idx)] += nf[key]
+                acc[key][list(idx)] += nf[key] + np.asarray(be[key]) ** 2
     out = {k: np.sqrt(v / len(times)).tolist() for k, v in acc.items()}
     out["fallback"] = fallback
     return out
@@ -479,4 +528,5 @@ def converged_error(lifted: LiftedTrial, d, learning_gain, lead: int, q_filter=N
 
 __all__ = ["GROUPS", "NOISES", "plant_linearization", "SampledLoop", "sampled_loop",
            "frequency_grid", "learning_map", "monotonic_bound_q", "noise_variances", "noise_floor",
+           "bias_error", "disturbance_floor",
            "predicted_floor", "LiftedTrial", "converged_error"]

@@ -139,3 +139,20 @@ def test_the_controller_refuses_a_cutoff_outside_the_band(cutoff):
     with pytest.raises(ParameterError, match="q_cutoff"):
         LearningImpedanceController(paper_target_impedance(), with_q(cutoff), GRID, REFERENCE,
                                     store=MemoryStore())
+
+
+def test_impedance_error_over_the_hold_uses_the_velocity_difference():
+    from lic_controller.law import impedance_error, impedance_error_over_hold
+    t = paper_target_impedance()
+    rng = np.random.default_rng(2)
+    e, ed, f = rng.normal(size=(50, 3)), rng.normal(size=(50, 3)), rng.normal(size=(50, 3))
+    got = impedance_error_over_hold(t, e, ed, f, H)
+    np.testing.assert_array_equal(got, impedance_error(t, e[:-1], ed[:-1], np.diff(ed, axis=0) / H, f[:-1]))
+    # for a motion with constant acceleration it is (36) exactly
+    time = np.arange(50) * H
+    acc = np.array([0.3, -1.0, 2.0])
+    e = 0.5 * acc * time[:, None] ** 2
+    ed = acc * time[:, None]
+    np.testing.assert_allclose(impedance_error_over_hold(t, e, ed, np.zeros_like(e), H),
+                               impedance_error(t, e[:-1], ed[:-1], np.broadcast_to(acc, (49, 3)),
+                                               np.zeros((49, 3))), rtol=1e-9, atol=1e-9)

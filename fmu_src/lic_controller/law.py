@@ -65,6 +65,19 @@ def impedance_error(target: TargetImpedance, e, e_dot, e_ddot, force):
     return target.inertia * e_ddot + target.damping * e_dot + target.stiffness * e + force
 
 
+def impedance_error_over_hold(target: TargetImpedance, e, e_dot, force, step_size: float):
+    """(36) at the samples with the acceleration over each hold instead of at its start.
+
+    ``w_s[j] = M_m (ė[j+1] - ė[j]) / h + C_m ė[j] + K_m e[j] + F[j]`` for ``j = 0 .. N-2``:
+    the impedance error that sampled measurements of ``Ẋ`` can show (a held torque makes the
+    acceleration jump at every sample, so the plant's ``Ẍ(t_j)`` under the new torque differs
+    from the mean over the sample by O(h)). Time series ``(N, n)`` in, ``(N - 1, n)`` out.
+    """
+    e, e_dot, force = (np.asarray(v, dtype=float) for v in (e, e_dot, force))
+    e_ddot = np.diff(e_dot, axis=0) / step_size
+    return impedance_error(target, e[:-1], e_dot[:-1], e_ddot, force[:-1])
+
+
 def rms(values, axis=0):
     """Root mean square along ``axis``."""
     values = np.asarray(values, dtype=float)
@@ -72,4 +85,5 @@ def rms(values, axis=0):
 
 
 __all__ = ["compensator_gains", "intermediate_error", "control_law", "compensator_derivative",
-           "compensator_discretization", "compensator_step", "impedance_error", "rms"]
+           "compensator_discretization", "compensator_step", "impedance_error",
+           "impedance_error_over_hold", "rms"]
