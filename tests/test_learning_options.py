@@ -80,9 +80,10 @@ def test_the_committed_profile_is_q_of_the_paper_update(tmp_path):
 def test_a_joint_without_q_learns_the_paper_update():
     p_base, _, _ = run_trials(paper_gains(), 2)
     p_q, _, _ = run_trials(with_q([4.0, 0.0, 0.0]), 2)
-    # θ is not filtered; it differs only by the round-off of the plant's integration, whose
-    # sub-steps split where z1 crosses the plane (so they change with z1's profile)
-    np.testing.assert_allclose(p_q.feedforward[:, 1:], p_base.feedforward[:, 1:], rtol=0, atol=1e-11)
+    # θ is not filtered; it differs only by the plant's integration error (DOP853 with a local
+    # error tolerance of 1e-11 per sub-step), whose sub-steps split where z1 crosses the plane
+    # and are refined where the error estimate asks (so they change with z1's profile)
+    np.testing.assert_allclose(p_q.feedforward[:, 1:], p_base.feedforward[:, 1:], rtol=0, atol=1e-10)
     assert not np.allclose(p_q.feedforward[:, 0], p_base.feedforward[:, 0])
 
 
