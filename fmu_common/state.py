@@ -41,18 +41,20 @@ def vector(values: dict, name: str, n: int = 3) -> list:
     return [values[f"{name}[{i}]"] for i in range(1, n + 1)]
 
 
-def set_state_or_refuse(slave, state: dict) -> None:
+def set_state_or_refuse(slave, state: dict):
     """``fmi2SetFMUstate`` of a slave: ``slave._restore_state(state)``, never raising.
 
-    An exception would reach pythonfmu 0.7, which answers fmi2Fatal and releases the slave
-    twice (the host crashes after a few). A state that cannot be restored is logged instead;
-    the slave is left uninitialised (``core = None``), so its next ``doStep`` is refused with
-    the message. ``slave._restoring_state`` is true meanwhile (an initialisation run to
-    restore a state is not reported to the loader as a failed ``fmi2ExitInitializationMode``).
+    Returns ``None`` (fmi2OK) or, when the state cannot be restored,
+    :data:`fmu_common.protocol.ERROR` (fmi2Error under the native FMI layer) after logging
+    why; the slave is then left uninitialised (``core = None``), so its next ``doStep`` is
+    refused with the message. An exception would reach pythonfmu 0.7 when the FMU runs on
+    pythonfmu's own binary (built without a C compiler), which answers fmi2Fatal and
+    releases the slave twice (the host crashes after a few).
     """
     from pythonfmu.enums import Fmi2Status
 
-    slave._restoring_state = True
+    from .protocol import ERROR
+
     try:
         slave._restore_state(state)
     except Exception as exc:  # noqa: BLE001 - see above
@@ -60,5 +62,5 @@ def set_state_or_refuse(slave, state: dict) -> None:
         slave.init_error = (f"fmi2SetFMUstate: the state cannot be restored: "
                             f"{type(exc).__name__}: {exc}")
         slave.log(slave.init_error, Fmi2Status.error)
-    finally:
-        slave._restoring_state = False
+        return ERROR
+    return None

@@ -1,19 +1,25 @@
-"""The FMUs' platform binary for non-Python FMI hosts: a Python-finding loader.
+"""The FMUs' platform binary: a native FMI 2 layer over CPython (no pythonfmu C++ library).
 
-A pythonfmu FMU's ``binaries/linux64/<modelIdentifier>.so`` leaves Python's C API symbols
-unresolved, so only a Python process can load it. :func:`embed_loader` rewrites a built FMU:
+A pythonfmu FMU's ``binaries/linux64/<modelIdentifier>.so`` is pythonfmu's C++ export
+library: it leaves Python's C API symbols unresolved (only a Python process can load it),
+finalizes Python from a static destructor at process exit (reads of freed memory), cannot
+be unloaded (C++ ``STB_GNU_UNIQUE`` symbols), does not percent-decode the resource URI, and
+turns a Python exception into fmi2Fatal after releasing the slave twice. :func:`embed_loader`
+rewrites a built FMU:
 
-- ``binaries/linux64/<modelIdentifier>.so`` becomes the loader compiled here from
-  ``fmi2_python_loader.c`` with the machine's C compiler (:func:`compile_loader`);
-- pythonfmu's original library moves beside it as ``binaries/linux64/pythonfmu-export.so``;
+- ``binaries/linux64/<modelIdentifier>.so`` becomes this package's C library, compiled with
+  the machine's C compiler (:func:`compile_loader`) from ``python_runtime.c`` (finds or
+  takes a Python, see docs/hosts.md), ``fmi2_functions.c`` (the FMI 2 functions, calling
+  the slave's pythonfmu methods through the CPython API) and ``bridge.py`` (its Python
+  helper, compiled into the library); pythonfmu's library is not in the FMU;
 - ``resources/python-build.cfg`` records the interpreter the FMU was built with
   (:func:`build_config`) and the modules it must be able to import;
 - ``resources/requirements.txt`` lists the FMU's third-party Python requirements, for
   ``pythonfmu deploy`` or ``pip install -r``.
 
-Where the loader looks for Python, in order, is documented in the README ("Using the FMUs in non-Python tools") and in the
-C source. :func:`set_python` writes ``resources/python-library.txt`` into an FMU, the
-per-FMU way of pointing it at a virtualenv.
+pythonfmu stays the framework the slaves are written in and builds the FMU and its
+modelDescription.xml. :func:`set_python` writes ``resources/python-library.txt`` into an
+FMU, the per-FMU way of pointing it at a virtualenv.
 """
 from __future__ import annotations
 
@@ -31,18 +37,20 @@ import tempfile
 import zipfile
 
 HERE = Path(__file__).resolve().parent
-SOURCE = HERE / "fmi2_python_loader.c"
-"""C source of the loader."""
-HEADERS = (HERE / "fmi2_loader_types.h",)
+SOURCES = (HERE / "python_runtime.c", HERE / "fmi2_functions.c")
+"""C sources of the native layer."""
+HEADERS = (HERE / "fmi2_loader_types.h", HERE / "python_runtime.h")
+BRIDGE = HERE / "bridge.py"
+"""The layer's Python helper, compiled into the library (``lic_bridge_source.h``)."""
 PYTHONFMU_LIBRARY = "pythonfmu-export.so"
-"""Name of pythonfmu's original library inside ``binaries/linux64/``."""
+"""Name under which older builds kept pythonfmu's library beside the loader (no longer shipped)."""
 BUILD_FILE = "python-build.cfg"
 USER_FILE = "python-library.txt"
 ENV_SETTING = "LIC_FMU_PYTHON_LIBRARY"
 PLATFORM = "linux64"
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall", "-Wno-format-truncation",
           "-fvisibility=hidden", "-Wl,-Bsymbolic")
-LIBS = ("-ldl", "-lpthread")
+LIBS = ("-ldl", "-lpthread", "-lm")
 
 
 class LoaderBuildError(RuntimeError):
@@ -67,9 +75,9 @@ def find_compiler() -> str | None:
 
 
 def source_digest() -> str:
-    """sha256 of the loader's C source and header (changes trigger a rebuild of the FMUs)."""
+    """sha256 of the layer's sources (changes trigger a rebuild of the FMUs)."""
     digest = hashlib.sha256()
-    for f in (SOURCE, *HEADERS):
+    for f in (*SOURCES, *HEADERS, BRIDGE):
         digest.update(f.name.encode())
         digest.update(f.read_bytes())
     return digest.hexdigest()
@@ -94,11 +102,22 @@ def compile_loader(out: str | os.PathLike, compiler: str | None = None) -> Path:
     if compiler is None:
         raise LoaderBuildError("no C compiler found (set CC, or install gcc)")
     out = Path(out)
-    cmd = [compiler, *CFLAGS, "-I", str(HERE), "-o", str(out), str(SOURCE), *LIBS]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    with tempfile.TemporaryDirectory(prefix="lic-loader-src-") as gen:
+        (Path(gen) / "lic_bridge_source.h").write_text(bridge_header())
+        cmd = [compiler, *CFLAGS, "-I", str(HERE), "-I", gen, "-o", str(out),
+               *(str(f) for f in SOURCES), *LIBS]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise LoaderBuildError(f"{' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
     return out
+
+
+def bridge_header() -> str:
+    """``bridge.py`` as the C array ``LIC_BRIDGE_SOURCE`` (NUL-terminated)."""
+    data = BRIDGE.read_bytes()
+    rows = [", ".join(str(b) for b in data[i:i + 24]) for i in range(0, len(data), 24)]
+    return ("/* generated by fmu_loader.bridge_header() from bridge.py: do not edit */\n"
+            "static const char LIC_BRIDGE_SOURCE[] = {\n" + ",\n".join(rows) + ", 0};\n")
 
 
 def python_library() -> str:
@@ -138,12 +157,14 @@ def build_config(requires: tuple[str, ...] = ("numpy",)) -> dict:
     -------
     dict
         ``executable`` (``sys.executable``), ``library`` (:func:`python_library`), ``home``
-        (``sys.base_prefix``, the PYTHONHOME the loader sets), ``version`` (``"3.X"``),
-        ``site`` (list, :func:`site_directories`), ``require`` (list).
+        (``sys.base_prefix``, the PYTHONHOME the loader sets), ``venv`` (``sys.prefix`` of a
+        virtualenv, which the loader then runs as a venv; ``""`` outside one), ``version``
+        (``"3.X"``), ``site`` (list, :func:`site_directories`), ``require`` (list).
     """
     return {"executable": sys.executable,
             "library": python_library(),
             "home": sys.base_prefix,
+            "venv": sys.prefix if sys.prefix != sys.base_prefix else "",
             "version": f"{sys.version_info.major}.{sys.version_info.minor}",
             "site": site_directories(),
             "require": list(requires)}
@@ -151,11 +172,12 @@ def build_config(requires: tuple[str, ...] = ("numpy",)) -> dict:
 
 def format_config(config: dict) -> str:
     """``key=value`` lines of :func:`build_config` (lists give one line per item)."""
-    lines = ["# Python the FMU was built with; read by the FMU's loader (README: Using the FMUs in non-Python tools).",
+    lines = ["# Python the FMU was built with; read by the FMU's native layer (docs/hosts.md).",
              "# To use another Python, set LIC_FMU_PYTHON_LIBRARY or add resources/python-library.txt."]
     for key, value in config.items():
         for item in (value if isinstance(value, (list, tuple)) else [value]):
-            lines.append(f"{key}={item}")
+            if item != "":
+                lines.append(f"{key}={item}")
     return "\n".join(lines) + "\n"
 
 
@@ -217,14 +239,23 @@ def _model_identifier(names: list[str]) -> str:
     return Path(libs[0]).stem
 
 
-def _rewrite(fmu: Path, replace: dict[str, bytes]) -> None:
-    """Rewrite the zip ``fmu`` with the entries of ``replace`` replaced or added (atomic)."""
+def _new_file_mode() -> int:
+    """The mode ``open()`` gives a new file: 0666 less the process's umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
+
+
+def _rewrite(fmu: Path, replace: dict[str, bytes], remove: tuple[str, ...] = ()) -> None:
+    """Rewrite the zip ``fmu`` with the entries of ``replace`` replaced or added and those of
+    ``remove`` left out (atomic; the new file gets the user's umask, as ``open`` would)."""
     fd, tmp = tempfile.mkstemp(prefix=f".{fmu.name}.", suffix=".partial", dir=fmu.parent)
+    os.fchmod(fd, _new_file_mode())  # mkstemp creates 0600
     os.close(fd)
     try:
         with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
             for info in src.infolist():
-                if info.filename not in replace:
+                if info.filename not in replace and info.filename not in remove:
                     dst.writestr(info, src.read(info.filename))
             for name, data in replace.items():
                 dst.writestr(name, data)
@@ -235,14 +266,14 @@ def _rewrite(fmu: Path, replace: dict[str, bytes]) -> None:
 
 
 def is_embedded(fmu: str | os.PathLike) -> bool:
-    """Does ``fmu`` already carry the loader (``binaries/linux64/pythonfmu-export.so``)?"""
+    """Does ``fmu`` carry the native layer (``resources/python-build.cfg``)?"""
     with zipfile.ZipFile(fmu) as z:
-        return f"binaries/{PLATFORM}/{PYTHONFMU_LIBRARY}" in z.namelist()
+        return f"resources/{BUILD_FILE}" in z.namelist()
 
 
 def embed_loader(fmu: str | os.PathLike, compiler: str | None = None, loader: str | os.PathLike | None = None,
                  requires: tuple[str, ...] | None = None) -> Path:
-    """Make a pythonfmu FMU loadable by non-Python FMI hosts (rewrites ``fmu`` in place).
+    """Make the native layer the platform binary of a pythonfmu FMU (rewrites ``fmu`` in place).
 
     Parameters
     ----------
@@ -251,9 +282,9 @@ def embed_loader(fmu: str | os.PathLike, compiler: str | None = None, loader: st
     compiler : str, optional
         C compiler; default :func:`find_compiler`.
     loader : path-like, optional
-        An already compiled loader (:func:`compile_loader`) to use instead of compiling.
+        An already compiled library (:func:`compile_loader`) to use instead of compiling.
     requires : tuple of str, optional
-        Modules the loader must import before handing over; default: the FMU's
+        Modules the layer must import before instantiating; default: the FMU's
         third-party imports (:func:`third_party_imports`).
 
     Returns
@@ -270,17 +301,14 @@ def embed_loader(fmu: str | os.PathLike, compiler: str | None = None, loader: st
     with zipfile.ZipFile(fmu) as z:
         names = z.namelist()
         ident = _model_identifier(names)
-        original_name = f"binaries/{PLATFORM}/{PYTHONFMU_LIBRARY}"
-        original = z.read(original_name if original_name in names else f"binaries/{PLATFORM}/{ident}.so")
         sources = {n: z.read(n) for n in names if n.startswith("resources/") and n.endswith(".py")}
     modules = list(requires) if requires is not None else third_party_imports(sources)
     with tempfile.TemporaryDirectory(prefix="lic-loader-") as tmp:
         so = Path(loader) if loader else compile_loader(Path(tmp) / "loader.so", compiler)
         replace = {f"binaries/{PLATFORM}/{ident}.so": so.read_bytes(),
-                   original_name: original,
                    f"resources/{BUILD_FILE}": format_config(build_config(tuple(modules))).encode(),
                    "resources/requirements.txt": requirements_text(modules).encode()}
-        _rewrite(fmu, replace)
+        _rewrite(fmu, replace, remove=(f"binaries/{PLATFORM}/{PYTHONFMU_LIBRARY}",))
     return fmu
 
 
@@ -290,7 +318,7 @@ def set_python(fmu: str | os.PathLike, python: str | os.PathLike | None) -> Path
     Parameters
     ----------
     fmu : path-like
-        An FMU with the loader (:func:`embed_loader`).
+        An FMU with the native layer (:func:`embed_loader`).
     python : path-like or None
         A ``libpython3.X.so`` file, a Python prefix or a virtualenv directory (absolute, or
         relative to the FMU's ``resources`` folder once unpacked).
@@ -298,13 +326,7 @@ def set_python(fmu: str | os.PathLike, python: str | os.PathLike | None) -> Path
     fmu = Path(fmu)
     name = f"resources/{USER_FILE}"
     if python is None:
-        fd, tmp = tempfile.mkstemp(dir=fmu.parent, suffix=".partial")
-        os.close(fd)
-        with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as dst:
-            for info in src.infolist():
-                if info.filename != name:
-                    dst.writestr(info, src.read(info.filename))
-        os.replace(tmp, fmu)
+        _rewrite(fmu, {}, remove=(name,))
         return fmu
-    _rewrite(fmu, {name: (f"# Python for this FMU's loader (README: Using the FMUs in non-Python tools)\n{python}\n").encode()})
+    _rewrite(fmu, {name: (f"# Python for this FMU (docs/hosts.md)\n{python}\n").encode()})
     return fmu

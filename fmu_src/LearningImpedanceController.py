@@ -2,8 +2,11 @@
 
 All math is in :mod:`lic_controller`; this class only maps FMI variables onto it.
 The learned profile lives in the core's process-wide ``MemoryStore`` keyed by the instance
-name, so it survives ``fmi2Reset`` (which makes pythonfmu build a new object of this class)
-and ``fmi2FreeInstance`` + ``fmi2Instantiate``; with ``memory_file`` it survives the process.
+name, so it survives ``fmi2Reset`` (which builds a new object of this class) and
+``fmi2FreeInstance`` + ``fmi2Instantiate``; with ``memory_file`` it survives the process.
+Because the name is the key, the FMU's native layer refuses a second live instance with a
+name in use (``exclusive_instance_name``). A ``doStep`` of ``k`` samples steps the core ``k``
+times with the inputs held (:func:`fmu_common.protocol.samples_in_step`).
 """
 
 import numpy as np
@@ -12,13 +15,14 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
+from fmu_common.protocol import ERROR, log_text, samples_in_step, step_refusal
 from fmu_common.state import set_state_or_refuse
 from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
 from lic_controller.memory import MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
                                        TrialGrid, paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
-from fmu_common import hot_path, loader_status
+from fmu_common import hot_path
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -26,7 +30,6 @@ _FORCE = ("N", "N.m", "N.m")
 _REFERENCE_FIELDS = ("z_start", "z_depth", "z_down_time", "z_up_time", "theta2_start",
                      "theta2_end", "theta3_start", "theta3_end", "theta_move_time")
 _REFERENCE_UNITS = ("m", "m", "s", "s", "rad", "rad", "rad", "rad", "s")
-_STEP_TOLERANCE = 0.5e-9  # s: half the resolution of an integer-nanosecond clock
 
 
 class LearningImpedanceController(Fmi2Slave):
@@ -35,6 +38,7 @@ class LearningImpedanceController(Fmi2Slave):
                    "learned feedforward (14) that persists across fmi2Reset")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=3600.0 / 244.0,
                                            step_size=1.0 / 244.0)
+    exclusive_instance_name = True  # the learned profile is kept under the instance name
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -101,7 +105,8 @@ class LearningImpedanceController(Fmi2Slave):
         v.integer("lead", lambda: self.lead, self._setter("lead"), causality="parameter",
                   description="lead of the learning update in samples: m_k+1[j] = m_k[j] + beta k1 z_k[j+lead], >= 0")
         v.real("step_size", lambda: self.step_size, self._setter("step_size"), causality="parameter",
-               unit="s", description="sample period h of the trial grid; every doStep must be this long")
+               unit="s", description="sample period h of the trial grid; a doStep of k h steps k samples "
+                                     "with the inputs held (k a whole number)")
         v.integer("samples", lambda: self.samples, self._setter("samples"), causality="parameter",
                   description="samples N per trial; the update (14) is committed after sample N-1")
         v.boolean("learning", lambda: self.learning, self._setter("learning"), causality="parameter",
@@ -136,10 +141,7 @@ class LearningImpedanceController(Fmi2Slave):
     set_real = hot_path.set_real
 
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
-        # the FMI logger takes the message as a printf format (pythonfmu passes it on as
-        # one, and so does fmpy's logger proxy): a '%' in it (a file name, say) would make
-        # the host read arguments that are not there (SIGSEGV). Escape it.
-        super().log(str(msg).replace("%", "%%"), status, category)
+        super().log(log_text(self, msg), status, category)  # '%' for pythonfmu's binary
 
     def _setter(self, name):
         return lambda value: setattr(self, name, value)
@@ -161,19 +163,16 @@ class LearningImpedanceController(Fmi2Slave):
                                        learning=self.learning, key=self.instance_name,
                                        memory_file=self.memory_file, limits=limits,
                                        fresh_start=bool(self.fresh_start))
-        except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu
-            # pythonfmu 0.7 answers an exception with fmi2Fatal and, in handle_py_exception,
-            # releases its references to the slave object and class, which the destructor
-            # releases again: a few such failures crash the host process (SIGSEGV). So the
-            # error is logged (fmi2Error category; it reaches the importer's logger with
-            # loggingOn / fmi2SetDebugLogging) and every doStep then returns fmi2Discard.
+        except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
+            # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
+            # the slave twice (host SIGSEGV after a few). The error is logged; the native layer
+            # answers fmi2Error (ERROR), pythonfmu fmi2OK; every doStep then answers
+            # fmi2Discard with the message.
             self.core = None
             self.init_error = f"{type(exc).__name__}: {exc}" if not isinstance(
                 exc, (ParameterError, MemoryFileError)) else str(exc)
             self.log(self.init_error, Fmi2Status.error)
-            if not getattr(self, "_restoring_state", False):
-                loader_status.initialization_failed(self)  # -> fmi2Error (fmu_common.loader_status)
-            return
+            return ERROR
         self.init_error = None
         if self.core.moved_memory_file:
             self.log(f"fresh start: the old memory file is now {self.core.moved_memory_file!r}",
@@ -193,17 +192,23 @@ class LearningImpedanceController(Fmi2Slave):
                      f"{getattr(self, 'init_error', None) or 'exitInitializationMode was not called'}",
                      Fmi2Status.error)
             return False
-        # one sample per doStep; an engine whose clock counts integer nanoseconds (libcosim)
-        # rounds h to the nearest ns, which is accepted as the same sample
-        if abs(step_size - core.grid.step_size) > _STEP_TOLERANCE:
-            self.log(f"doStep: communication step {step_size!r} s differs from the parameter "
-                     f"step_size = {core.grid.step_size!r} s", Fmi2Status.error)
-            return False
+        # a step of k samples (within 0.5 ns per sample: an engine whose clock counts whole
+        # nanoseconds, libcosim, rounds h) steps the core k times with the inputs held
+        samples = samples_in_step(step_size, core.grid.step_size)
+        if samples is None:
+            self.log(step_refusal(step_size, core.grid.step_size), Fmi2Status.error)
+            return ERROR
+        x, xdot, force = self.X, self.Xdot, self.F
+        reference = () if self.use_builtin_reference else (self.X_d, self.Xdot_d)
         try:
-            if self.use_builtin_reference:
-                T, z, m = core.step(self.X, self.Xdot, self.F)
-            else:
-                T, z, m = core.step(self.X, self.Xdot, self.F, self.X_d, self.Xdot_d)
+            for _ in range(samples):
+                T, z, m = core.step(x, xdot, force, *reference)
+                if core.saturated:
+                    self.saturated_samples = core.saturated_samples
+                    if core.saturated_samples == 1:
+                        self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
+                                 f"torque_limit = {core.limits.torque_limit.tolist()} (reported once "
+                                 f"a trial; see the output saturated_samples)", Fmi2Status.warning)
         except SignalError as exc:
             self.log(f"doStep at t = {current_time!r}: {exc}", Fmi2Status.error)
             return False
@@ -211,15 +216,9 @@ class LearningImpedanceController(Fmi2Slave):
             self.log(f"doStep at t = {current_time!r}: the trial's end could not be committed: "
                      f"{exc}", Fmi2Status.error)
             return False
-        except Exception as exc:  # noqa: BLE001 - an exception would crash the host (see above)
+        except Exception as exc:  # noqa: BLE001 - an exception would crash pythonfmu's binary
             self.log(f"doStep at t = {current_time!r}: {type(exc).__name__}: {exc}", Fmi2Status.error)
             return False
-        if core.saturated:
-            self.saturated_samples = core.saturated_samples
-            if core.saturated_samples == 1:
-                self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
-                         f"torque_limit = {core.limits.torque_limit.tolist()} (reported once a trial; "
-                         f"see the output saturated_samples)", Fmi2Status.warning)
         self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
         if core.completed:
             self.trial = core.trial_index + 1
@@ -233,7 +232,7 @@ class LearningImpedanceController(Fmi2Slave):
         return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
 
     def _set_fmu_state(self, state):
-        set_state_or_refuse(self, state)  # fmu_common.state
+        return set_state_or_refuse(self, state)  # fmu_common.state: ERROR if unusable
 
     def _restore_state(self, state):
         values = state["variables"]

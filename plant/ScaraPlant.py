@@ -1,6 +1,9 @@
 """pythonfmu slave of the SCARA plant and its environment: FMI variables -> the core.
 
-All math is in :mod:`scara_plant`; this class only maps FMI variables onto it.
+All math is in :mod:`scara_plant`; this class only maps FMI variables onto it. The plant
+lives on the sample grid ``step_size`` like the controller: a ``doStep`` of ``k`` samples
+integrates ``k`` samples of ``step_size`` with the torque held (0: any step, integrated as
+one sample of its own length).
 """
 import math
 
@@ -9,10 +12,11 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
 
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
+from fmu_common.protocol import ERROR, log_text, samples_in_step, step_refusal
 from fmu_common.state import set_state_or_refuse
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
-from fmu_common import hot_path, loader_status
+from fmu_common import hot_path
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -39,6 +43,7 @@ class ScaraPlant(Fmi2Slave):
                     "contact_height": env.contact_height,
                     "contact_damping": env.contact_damping}
         self.X0 = [0.0, 2.017, 1.885]
+        self.step_size = type(self).default_experiment.step_size  # the paper's 1/244 s
         self.T = [0.0] * 3
         self.core = None
         self.X, self.Xdot, self.F = list(self.X0), [0.0] * 3, [0.0] * 3
@@ -83,6 +88,10 @@ class ScaraPlant(Fmi2Slave):
                    causality="parameter", unit=unit, description=desc)
         v.real_vector("X0", lambda: self.X0, causality="parameter", units=_LENGTH,
                       description="initial position X{i}(0) of {axis}; the robot starts at rest")
+        v.real("step_size", lambda: self.step_size, lambda value: setattr(self, "step_size", value),
+               causality="parameter", unit="s",
+               description="sample period h: a doStep of k h integrates k samples of h with T held "
+                           "(k a whole number); 0: any step, integrated as one sample; 0 or in [1e-06, 1]")
         self._real_read, self._real_write = hot_path.vector_index(
             self, outputs={"X": "X", "Xdot": "Xdot", "F": "F", "T": "T", "Xddot": "_xddot"},
             inputs={"T": "T"})
@@ -96,10 +105,7 @@ class ScaraPlant(Fmi2Slave):
         return self._acceleration()
 
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
-        # the FMI logger takes the message as a printf format (pythonfmu passes it on as
-        # one, and so does fmpy's logger proxy): a '%' in it (a file name, say) would make
-        # the host read arguments that are not there (SIGSEGV). Escape it.
-        super().log(str(msg).replace("%", "%%"), status, category)
+        super().log(log_text(self, msg), status, category)  # '%' for pythonfmu's binary
 
     def to_xml(self, model_options=dict()):
         return add_unit_definitions(super().to_xml(model_options), self._variables.units)
@@ -121,15 +127,19 @@ class ScaraPlant(Fmi2Slave):
             for i, value in enumerate(self.X0):
                 if not math.isfinite(value):
                     raise ParameterError(f"X0[{i + 1}]", value, "a finite number")
-        except Exception as exc:  # noqa: BLE001 - never let an exception reach pythonfmu 0.7:
-            # it answers fmi2Fatal and releases the slave's references twice (host SIGSEGV);
-            # the error is logged and every doStep returns fmi2Discard
+            h = self.step_size
+            if isinstance(h, bool) or not isinstance(h, (int, float)) or not (
+                    h == 0.0 or 1e-6 <= h <= 1.0):
+                raise ParameterError("step_size", h, "0 or in [1e-06, 1]")
+            self._sample_period = float(h)
+        except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
+            # (FMUs built without a C compiler: fmi2Fatal, the slave released twice, host
+            # SIGSEGV); logged instead: the native layer answers fmi2Error (ERROR), every
+            # doStep then fmi2Discard
             self.core = None
             self.init_error = str(exc)
             self.log(self.init_error, Fmi2Status.error)
-            if not getattr(self, "_restoring_state", False):
-                loader_status.initialization_failed(self)  # -> fmi2Error (fmu_common.loader_status)
-            return
+            return ERROR
         self.core = PlantCore(robot, env, self.X0)
         self.core.set_torque(self.T)
         self._publish()
@@ -145,13 +155,35 @@ class ScaraPlant(Fmi2Slave):
                      f"{getattr(self, 'init_error', None) or 'exitInitializationMode was not called'}",
                      Fmi2Status.error)
             return False
+        h = self._sample_period
+        if h == 0.0:
+            samples, h = 1, step_size
+        else:
+            samples = samples_in_step(step_size, h)
+            if samples is None:
+                self.log(step_refusal(step_size, h), Fmi2Status.error)
+                return ERROR
         tau = self.T
         if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
             self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}", Fmi2Status.error)
             return False
-        if core.tau != tau:  # usually set already by the Xddot output (direct feedthrough)
-            core.set_torque(tau)
-        core.step(step_size)
+        before = core.get_state() if samples > 1 else None
+        q, qd, force = core.q, core.qd, core.force   # core.step replaces these lists
+        try:
+            if core.tau != tau:  # usually set already by the Xddot output (direct feedthrough)
+                core.set_torque(tau)
+            for _ in range(samples):
+                core.step(h)
+            problem = None if math.isfinite(sum(core.q) + sum(core.qd)) else "a non-finite state"
+        except (ArithmeticError, ValueError) as exc:  # e.g. math domain error for T = 1e300
+            problem = f"{type(exc).__name__}: {exc}"
+        if problem is not None:
+            if before is None:
+                before = {"q": q, "qd": qd, "tau": core.tau, "force": force, "qdd": None}
+            core.set_state(before)       # the sample is not taken: the state stays at t
+            self.log(f"doStep at t = {current_time!r}: the input T = {tau} gives {problem}; "
+                     f"the plant stays at t (the step is discarded)", Fmi2Status.error)
+            return False
         self._publish()
         return True
 
@@ -162,7 +194,7 @@ class ScaraPlant(Fmi2Slave):
         return {"variables": variable_values(self), "core": core}
 
     def _set_fmu_state(self, state):
-        set_state_or_refuse(self, state)  # fmu_common.state
+        return set_state_or_refuse(self, state)  # fmu_common.state: ERROR if unusable
 
     def _restore_state(self, state):
         values = state["variables"]

@@ -100,8 +100,9 @@ def test_fmu_resources_do_not_shadow_the_hosts_packages(fmus, scenario):
 
 
 def test_a_state_that_cannot_be_restored_is_an_error_not_a_crash(fmus, scenario):
-    """fmi2SetFMUstate with a state of the wrong shape: the FMU logs it and refuses to step
-    (an exception inside pythonfmu would crash the host)."""
+    """fmi2SetFMUstate with a state of the wrong shape: fmi2Error with the reason logged
+    (without debug logging), and the FMU refuses to step (an exception inside pythonfmu's
+    binary would crash the host)."""
     import json
 
     from fmpy.fmi1 import FMICallException
@@ -109,11 +110,12 @@ def test_a_state_that_cannot_be_restored_is_an_error_not_a_crash(fmus, scenario)
     with cosim(fmus, "bad-state") as cs:
         cs.run_trial(scenario, 0, -0.02, samples=10)
         slave = cs.controller.slave
-        slave.setDebugLogging(True, [])
         good = json.loads(bytes(slave.serializeFMUstate(slave.getFMUstate())).decode())
         good["core"] = {"not": "a controller state"}
         state = slave.deSerializeFMUstate(json.dumps(good).encode())
-        slave.setFMUstate(state)
+        with pytest.raises(FMICallException) as info:
+            slave.setFMUstate(state)
+        assert info.value.status == 3                    # fmi2Error, not fmi2OK
         with pytest.raises(FMICallException):
             slave.doStep(currentCommunicationPoint=10 * scenario.grid.step_size,
                          communicationStepSize=scenario.grid.step_size)

@@ -49,8 +49,13 @@ def test_fast_setreal_writes_what_getreal_reads(slave):
     assert s.getReal([reals[n] for n in inputs]) == values
     s.setReal([reals[inputs[0]]], [-1.5])
     assert s.getReal([reals[inputs[0]]]) == [-1.5]
-    # a request mixing an input and a parameter goes the generic way and still works
+    # a request mixing an input and a parameter goes the generic way and still works (fixed
+    # parameters can be set only before initialisation: after fmi2Reset)
+    s.reset()
+    s.setupExperiment(startTime=0.0)
     parameter = next(n for n in sorted(reals) if n not in inputs and not n.startswith(("X[", "Xdot[", "Xddot[", "F[", "T[", "z[", "m[")))
     before = s.getReal([reals[parameter]])[0]
     s.setReal([reals[inputs[1]], reals[parameter]], [2.5, before])
     assert s.getReal([reals[inputs[1]], reals[parameter]]) == [2.5, before]
+    s.enterInitializationMode()
+    s.exitInitializationMode()

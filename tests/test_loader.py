@@ -121,24 +121,27 @@ def host_trials(stdout):
             for m in re.finditer(r"^trial=\d+ index=(-?\d+) feedforward=(\S+)$", stdout, re.M)]
 
 
-# -- the FMUs carry the loader ----------------------------------------------------------------
+# -- the FMUs carry the native layer ----------------------------------------------------------
 @pytest.mark.parametrize("role, requires", [("controller", ["numpy"]), ("plant", [])])
-def test_fmus_carry_the_loader_and_the_build_interpreter(fmus, role, requires):
+def test_fmus_carry_the_native_layer_and_the_build_interpreter(fmus, role, requires):
+    """The platform binary is our library (no pythonfmu C++ library in the FMU: it is never
+    loaded where the layer is); the build record names the build interpreter and its venv."""
     with zipfile.ZipFile(fmus[role]) as z:
         names = z.namelist()
-        ident = Path(next(n for n in names if n.startswith("binaries/linux64/")
-                          and not n.endswith(fmu_loader.PYTHONFMU_LIBRARY))).stem
-        loader = z.read(f"binaries/linux64/{ident}.so")
-        original = z.read(f"binaries/linux64/{fmu_loader.PYTHONFMU_LIBRARY}")
+        linux = [n for n in names if n.startswith("binaries/linux64/")]
+        ident = Path(linux[0]).stem
+        binary = z.read(f"binaries/linux64/{ident}.so")
         config = z.read(f"resources/{fmu_loader.BUILD_FILE}").decode()
         requirements = z.read("resources/requirements.txt").decode()
+    assert linux == [f"binaries/linux64/{ident}.so"]          # pythonfmu-export.so is gone
     import pythonfmu
     shipped = (Path(pythonfmu.__file__).parent / "resources" / "binaries" / "linux64"
                / "libpythonfmu-export.so").read_bytes()
-    assert original == shipped and loader != shipped
+    assert binary != shipped and b"fmi2Instantiate" in binary and b"lic_fmi_bridge" in binary
     lines = [ln for ln in config.splitlines() if not ln.startswith("#")]
     assert f"executable={sys.executable}" in lines
     assert f"home={sys.base_prefix}" in lines
+    assert f"venv={sys.prefix}" in lines                       # the tests run in a virtualenv
     assert f"library={fmu_loader.python_library()}" in lines
     assert [ln.split("=", 1)[1] for ln in lines if ln.startswith("require=")] == requires
     assert [ln for ln in requirements.splitlines() if ln and not ln.startswith("#")] == requires

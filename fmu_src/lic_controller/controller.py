@@ -135,6 +135,9 @@ class LearningImpedanceController:
             self.moved_memory_file = self.store.start_fresh(key, self.memory_file)
         self.profile: LearnedProfile = self.store.load(key, grid, n, gains, self.memory_file)
         self.warnings: list[str] = []
+        notice = self.store.load_notice(key)   # a memory file that left this process's history
+        if notice:
+            self.warnings.append(notice)
         if self.profile.gains_differ(gains):
             self.warnings.append(
                 f"the learned profile of {key!r} was learned with gains {self.profile.gains}; "
@@ -286,6 +289,9 @@ class LearningImpedanceController:
     def next_trial(self) -> None:
         """Reload the committed profile and start the next trial (what ``fmi2Reset`` does)."""
         self.profile = self.store.load(self.key, self.grid, self.n, self.gains, self.memory_file)
+        notice = self.store.load_notice(self.key)
+        if notice:
+            self.warnings.append(notice)
         self.start_trial()
 
     # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization) ---------------------

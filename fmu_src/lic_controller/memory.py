@@ -20,6 +20,15 @@ is JSON (no pickle). Around it:
 
 A truncated, corrupted or mismatched file is refused with :class:`MemoryFileError` and
 never overwritten: the user restores the backup or starts fresh explicitly.
+
+**One linear history per file.** Processes may take turns on one file (each holds the lock
+only while a controller instance uses it, e.g. libcosim re-instantiating per run). Every
+:meth:`MemoryStore.load` therefore compares the file with the version this process last
+read or wrote (device, inode, size and modification time: every write is a new inode) and
+takes the file's profile when it changed, so a trial always starts from the last commit;
+a file that changed without continuing this process's history (fewer trials: a restored
+backup, another process's fresh start) is taken too, with a warning
+(:meth:`MemoryStore.load_notice`). A commit finds the file as it was loaded, or is refused.
 """
 from __future__ import annotations
 
@@ -318,28 +327,52 @@ def unlock_memory_files(key: str) -> None:
                 os.close(held.fd)
 
 
+def _identity(path: str):
+    """``(device, inode, size, mtime_ns)`` of ``path``, ``None`` if it does not exist."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 class MemoryStore:
     """Learned profiles of this process, by key (the FMU instance name)."""
 
     def __init__(self):
         self._profiles: dict[str, LearnedProfile] = {}
         self._fresh: set[tuple[str, str]] = set()
+        self._seen: dict[tuple[str, str], tuple | None] = {}  # (key, real path) -> _identity
+        self._notices: dict[str, str] = {}
 
     def load(self, key: str, grid: TrialGrid, n: int, gains: LearningGains,
              memory_file: str = "") -> LearnedProfile:
         """The profile to use for the next trial of ``key`` (a copy).
 
-        Looks in this process first, then in ``memory_file`` (if given and present), else
-        starts from ``m_0 = 0``. A profile on another grid is refused with
-        :class:`MemoryFileError`, never silently replaced. With a memory file, ``key`` claims
-        it (:func:`lock_memory_file`) before reading it.
+        With a memory file, ``key`` claims it (:func:`lock_memory_file`) and the profile is
+        the file's whenever the file changed since this process last read or wrote it (or
+        this process has none); otherwise the one in this process; else ``m_0 = 0``. A file
+        that changed without continuing this process's profile (not more trials) is taken
+        with a warning (:meth:`load_notice`). A profile on another grid is refused with
+        :class:`MemoryFileError`, never silently replaced.
         """
+        profile = self._profiles.get(key)
+        from_file = False
         if memory_file:
             lock_memory_file(memory_file, key)
-        profile = self._profiles.get(key)
-        from_file = profile is None and bool(memory_file) and os.path.exists(memory_file)
-        if from_file:
-            profile = read_profile_file(memory_file)
+            seen_key = (key, os.path.realpath(memory_file))
+            current = _identity(memory_file)
+            if current is not None and (profile is None or self._seen.get(seen_key, False) != current):
+                on_file = read_profile_file(memory_file)
+                if profile is not None and on_file.trials <= profile.trials:
+                    self._notices[key] = (
+                        f"memory file {memory_file!r} changed since this process last used it and "
+                        f"does not continue its history (the file has {on_file.trials} trials, "
+                        f"{on_file.updates} updates; this process had {profile.trials}, "
+                        f"{profile.updates}): a restored backup or another writer's history; "
+                        f"learning goes on from the file's profile")
+                profile, from_file = on_file, True
+                self._seen[seen_key] = current
         if profile is None:
             return LearnedProfile.zeros(grid, n, gains)
         if profile.matches(grid, n):
@@ -356,14 +389,28 @@ class MemoryStore:
                 f"of {grid.step_size!r} s for {n} joints; {hint}")
         return profile.copy()
 
+    def load_notice(self, key: str) -> str | None:
+        """A warning of the last :meth:`load` of ``key`` (taken: the next call gives ``None``)."""
+        return self._notices.pop(key, None)
+
     def commit(self, key: str, profile: LearnedProfile, memory_file: str = "") -> None:
         """Make ``profile`` the one of ``key``; write the memory file first, if any.
 
-        The previous file becomes ``memory_file.bak``.
+        The previous file becomes ``memory_file.bak``. Refused with :class:`MemoryFileError`
+        (nothing written, the process's profile unchanged) if the file changed since this
+        process loaded or wrote it: a writer that ignored the lock; its update is not lost.
         """
         if memory_file:
             lock_memory_file(memory_file, key)
+            seen_key = (key, os.path.realpath(memory_file))
+            current = _identity(memory_file)
+            if current is not None and self._seen.get(seen_key) != current:
+                raise MemoryFileError(
+                    f"memory file {memory_file!r} changed while controller {key!r} used it (another "
+                    f"writer that did not take the lock {memory_file + LOCK_SUFFIX!r}); this trial "
+                    f"is not committed and the file is left as it is, so neither update is lost")
             write_profile_file(memory_file, profile, backup=True)
+            self._seen[seen_key] = _identity(memory_file)
         self._profiles[key] = profile.copy()
 
     def start_fresh(self, key: str, memory_file: str = "") -> str | None:
@@ -378,6 +425,7 @@ class MemoryStore:
             lock_memory_file(memory_file, key)
             moved = move_aside(memory_file)
             self._fresh.add((key, os.path.realpath(memory_file)))
+            self._seen[(key, os.path.realpath(memory_file))] = None
         return moved
 
     def started_fresh(self, key: str, memory_file: str) -> bool:
@@ -395,6 +443,9 @@ class MemoryStore:
     def forget(self, key: str) -> None:
         """Drop the in-process profile of ``key`` and release its files (left on disk)."""
         self._profiles.pop(key, None)
+        self._notices.pop(key, None)
+        for seen_key in [k for k in self._seen if k[0] == key]:
+            del self._seen[seen_key]
         unlock_memory_files(key)
 
     def keys(self):

@@ -36,8 +36,11 @@ PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                   (ROOT / "plant" / "scara_plant", ROOT / "fmu_common"),
                   ROOT / "plant" / "documentation")
 SOURCES = (CONTROLLER, PLANT)
-BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
-"""pythonfmu model options of both FMUs (their slaves implement the FMU state)."""
+BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+                 "canHandleVariableCommunicationStepSize": False}
+"""pythonfmu model options of both FMUs: their slaves implement the FMU state; a
+communication step must be a whole number of samples of the FMU's grid (docs/hosts.md),
+so a master must not shorten the last step to an arbitrary stop time."""
 
 
 def _source_digest(source: FmuSource) -> str:
@@ -58,14 +61,14 @@ def _source_digest(source: FmuSource) -> str:
 
 
 def _embed_loader(fmu: Path) -> None:
-    """Replace pythonfmu's binary by the Python-finding loader (:mod:`fmu_loader`) so that
-    C/C++ FMI hosts can load the FMU; without a C compiler keep pythonfmu's binary (which
-    needs a Python host) and say so."""
+    """Replace pythonfmu's binary by the native FMI layer (:mod:`fmu_loader`), which C/C++
+    FMI hosts can load and which avoids pythonfmu's binary's defects in every host; without
+    a C compiler keep pythonfmu's binary (it needs a Python host) and say so."""
     import fmu_loader
     if fmu_loader.find_compiler() is None:
         print(f"lic build: no C compiler found: {fmu.name} keeps pythonfmu's binary and needs a "
-              "Python FMI host (fmpy, ...); install gcc and rebuild for C/C++ hosts "
-              "(README: Using the FMUs in non-Python tools)", file=sys.stderr)
+              "Python FMI host (fmpy, ...), with pythonfmu's known defects; install gcc and "
+              "rebuild (lic build --force) for the native layer (docs/hosts.md)", file=sys.stderr)
         return
     fmu_loader.embed_loader(fmu)
 

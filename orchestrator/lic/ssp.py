@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-import tempfile
 import zipfile
 from xml.etree.ElementTree import Element, SubElement, fromstring, register_namespace, tostring
 
@@ -182,7 +181,8 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = N
     scenario : Scenario
         Gives the parameter sets (the first trial's contact height) and the default experiment.
     out : path
-        The ``.ssp`` file to write (atomically: temporary file, then rename).
+        The ``.ssp`` file to write (atomically: temporary file, fsync, rename; created with
+        the user's umask, like any file a tool writes for another).
     fmus : dict, optional
         ``{"controller": path, "plant": path}``; default: :func:`lic.build.build_fmus`.
     build_dir : path
@@ -208,22 +208,20 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = N
     c_ssv = parameter_set_xml(scenario.name, controller_parameters(scenario, learning, memory_file), cmd)
     p_ssv = parameter_set_xml(scenario.name,
                               plant_parameters(scenario, float(scenario.contact_heights()[0])), pmd)
+    from .results import write_atomic   # (h5py is imported with it: not at module level)
+
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".ssp", dir=out.parent)
-    os.close(fd)
-    try:
+
+    def write(tmp):
         with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("SystemStructure.ssd", ssd)
             zf.write(controller_fmu, c_src)
             zf.write(plant_fmu, p_src)
             zf.writestr("resources/controller.ssv", c_ssv)
             zf.writestr("resources/plant.ssv", p_ssv)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+
+    write_atomic(out, write, suffix=".ssp")   # with the user's umask, as open() would
     return out
 
 
