@@ -80,9 +80,9 @@ def configure(sites, venv, system_site, requires):
         else:
             found.append(f"{name} {getattr(module, '__version__', '?')} from "
                          f"{os.path.dirname(getattr(module, '__file__', '') or '?')}")
+    modules = ", ".join(found) + ", " if found else ""
     info = (f"Python {sys.version.split()[0]} (executable {sys.executable or '?'}, prefix "
-            f"{sys.prefix}), {', '.join(found) or 'no third-party modules needed'}, "
-            f"sys.path = {sys.path!r}")
+            f"{sys.prefix}), {modules}sys.path = {sys.path!r}")
     return "; ".join(missing), info
 
 
@@ -155,7 +155,7 @@ def instantiate(cls, instance_name, resources, visible, token):
                 f"name, so a second instance with that name would learn on the first one's "
                 f"profile. Give every instance its own name (fmpy: "
                 f"FMU2Slave(..., instanceName='robot2'); ecos, libcosim: the component or "
-                f"instance name), or free the first instance before")
+                f"instance name), or free the first one before instantiating another")
         table.names[key] = token
     table.tokens[token] = key
     try:

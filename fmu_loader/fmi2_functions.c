@@ -99,6 +99,7 @@ typedef struct instance {
     PyObj strings; /* the bytes behind the last fmi2GetString's pointers */
     double last_time;
     int wants_to_terminate;
+    int errors_on_stderr;
 } instance_t;
 
 typedef struct state {
@@ -148,16 +149,26 @@ static int category_enabled(const instance_t *in, const char *category)
     return 0;
 }
 
-/* to the host's logger: Warning and worse always, the rest when logging is on */
-static void emit(const instance_t *in, fmi2Status s, const char *category, const char *text)
+#define MAX_ERRORS_ON_STDERR 20
+
+/* to the host's logger: Warning and worse always, the rest when logging is on. In a host
+ * that is not a Python process errors also go to stderr (the first 20 of an instance):
+ * C/C++ engines often show FMU messages only in a debug mode (ecos: -l debug). */
+static void emit(instance_t *in, fmi2Status s, const char *category, const char *text)
 {
+    if (s >= fmi2Error && !lic_in_python_host() && in->errors_on_stderr < MAX_ERRORS_ON_STDERR) {
+        in->errors_on_stderr++;
+        fprintf(stderr, "[%s] %s%s\n", in->name, text,
+                in->errors_on_stderr == MAX_ERRORS_ON_STDERR ? " (further errors of this instance: "
+                                                               "only to the host's logger)" : "");
+    }
     if (!in->logger) return;
     if (s < fmi2Warning && (!in->logging_on || !category_enabled(in, category))) return;
     in->logger(in->env, in->name, s, category ? category : category_of(s), "%s", text);
 }
 
-static void emitf(const instance_t *in, fmi2Status s, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
-static void emitf(const instance_t *in, fmi2Status s, const char *fmt, ...)
+static void emitf(instance_t *in, fmi2Status s, const char *fmt, ...) __attribute__((format(printf, 3, 4)));
+static void emitf(instance_t *in, fmi2Status s, const char *fmt, ...)
 {
     char text[TEXT_SIZE];
     va_list ap;
@@ -168,8 +179,8 @@ static void emitf(const instance_t *in, fmi2Status s, const char *fmt, ...)
 }
 
 /* an fmi2Error with its message */
-static fmi2Status refuse(const instance_t *in, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
-static fmi2Status refuse(const instance_t *in, const char *fmt, ...)
+static fmi2Status refuse(instance_t *in, const char *fmt, ...) __attribute__((format(printf, 2, 3)));
+static fmi2Status refuse(instance_t *in, const char *fmt, ...)
 {
     char text[TEXT_SIZE];
     va_list ap;
@@ -353,7 +364,7 @@ static const char *cannot_set(const instance_t *in, const var_t *v)
 }
 
 /* every value reference known and of `type`; for a set also settable now. 0 if all are. */
-static int check_references(const instance_t *in, const char *function, const fmi2ValueReference vr[], size_t n,
+static int check_references(instance_t *in, const char *function, const fmi2ValueReference vr[], size_t n,
                             int type, int setting)
 {
     for (size_t i = 0; i < n; i++) {

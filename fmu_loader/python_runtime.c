@@ -812,6 +812,8 @@ int lic_python_ready(const char *resources, const char **info)
 
 const char *lic_python_report(void) { return g_report; }
 
+int lic_in_python_host(void) { return g_in_python_host; }
+
 /* ---------------------------------------------------------------------------------- */
 /* calling Python                                                                     */
 

@@ -81,6 +81,10 @@ extern lic_python_api lic_py;
 int lic_python_ready(const char *resources, const char **info);
 const char *lic_python_report(void);
 
+/* 1 when the process was running Python before the FMU (fmpy, ecospy, libcosimpy): its
+ * host shows the FMU's log; 0 in a C/C++ host, where the layer started Python */
+int lic_in_python_host(void);
+
 /* resources folder from an fmuResourceLocation URI (percent-decoded), else the folder
  * binaries/<platform>/../../resources beside this library */
 void lic_resources_dir(const char *uri, char *out, size_t size);
