@@ -144,7 +144,8 @@ static int category_enabled(const instance_t *in, const char *category)
 {
     if (in->ncategories == 0) return 1;
     for (size_t i = 0; i < in->ncategories; i++)
-        if (strcmp(in->categories[i], category ? category : "") == 0 || strcmp(in->categories[i], "logAll") == 0)
+        if (in->categories[i] && (strcmp(in->categories[i], category ? category : "") == 0 ||
+                                  strcmp(in->categories[i], "logAll") == 0))
             return 1;
     return 0;
 }
@@ -375,7 +376,7 @@ static int check_references(instance_t *in, const char *function, const fmi2Valu
         }
         const var_t *v = &in->vars[vr[i]];
         if (v->type != type) {
-            REFUSE(in, "%s: value reference %u is %s, a %s variable; nothing was %s", function, vr[i], v->name,
+            REFUSE(in, "%s: value reference %u is %s, of type %s; nothing was %s", function, vr[i], v->name,
                    TYPE_NAME[(int)v->type], setting ? "set" : "read");
             return -1;
         }
