@@ -8,9 +8,9 @@ by it, and the library is unloaded with the FMU. Here (few runs; the counts of 2
 more are in docs/hosts.md):
 
 - ``fmpy simulate`` with the venv's ``bin`` first on ``PATH``, three times: exit 0;
-- an fmpy script that loads and frees both FMUs three times: exit 0, and after every
-  ``freeInstance`` neither the FMU's binary nor any pythonfmu library is mapped
-  (``/proc/self/maps``);
+- an fmpy script (``tests/c_host/load_and_free.py``) that loads and frees both FMUs three
+  times: exit 0, and after every ``freeInstance`` neither the FMU's binary nor any
+  pythonfmu library is mapped (``/proc/self/maps``);
 - the C host, three times: exit 0;
 - ``lic sweep --analyze`` on two Dask workers: exit 0, no allocator message;
 - valgrind (when installed): the C host and the fmpy script show no invalid read, write or
@@ -32,39 +32,8 @@ from test_loader import _clean_env, c_host, controller_dir, controller_md, host_
 HERE = Path(__file__).resolve()
 BIN = Path(sys.executable).parent
 SUPPRESSIONS = HERE.parent / "c_host" / "valgrind.supp"
+LOAD_AND_FREE = HERE.parent / "c_host" / "load_and_free.py"   # an fmpy host script
 ALLOCATOR = re.compile(r"corrupted|double free|free\(\): |malloc\(\)|Segmentation|Aborted|core dumped")
-
-
-def mapped(fragment):
-    with open("/proc/self/maps") as fh:
-        return sorted({line.split()[-1] for line in fh if fragment in line})
-
-
-def load_and_free(controller, plant, rounds=3, steps=20):
-    """The script: load both FMUs, a few steps, free them; ``rounds`` times."""
-    from fmpy import extract, read_model_description
-    from fmpy.fmi2 import FMU2Slave
-
-    for k in range(rounds):
-        slaves = []
-        for path in (controller, plant):
-            md = read_model_description(path)
-            fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), instanceName=f"exit-{k}-{md.modelName}",
-                            modelIdentifier=md.coSimulation.modelIdentifier)
-            fmu.instantiate()
-            fmu.setupExperiment(startTime=0.0)
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            slaves.append((fmu, md.coSimulation.modelIdentifier))
-        for j in range(steps):
-            for fmu, _ in slaves:
-                fmu.doStep(j / 244, 1 / 244)
-        for fmu, ident in slaves:
-            fmu.terminate()
-            fmu.freeInstance()                           # fmpy unloads the library here
-            assert not mapped(f"{ident}.so"), mapped(f"{ident}.so")
-        assert not mapped("pythonfmu"), mapped("pythonfmu")
-    print("freed all", flush=True)
 
 
 def run(cmd, env=None, cwd=None, timeout=600):
@@ -81,7 +50,7 @@ def test_fmpy_simulate_exits_cleanly(fmus, tmp_path):
 
 
 def test_loading_and_freeing_both_fmus_three_times_unloads_them(fmus, tmp_path):
-    proc = run([sys.executable, HERE, fmus["controller"], fmus["plant"]], cwd=tmp_path)
+    proc = run([sys.executable, LOAD_AND_FREE, fmus["controller"], fmus["plant"]], cwd=tmp_path)
     assert proc.returncode == 0, (proc.returncode, proc.stdout[-2000:], proc.stderr[-3000:])
     assert "freed all" in proc.stdout and not ALLOCATOR.search(proc.stderr)
 
@@ -124,11 +93,7 @@ def test_valgrind_finds_no_invalid_access_in_the_c_host(c_host, controller_dir, 
 
 
 def test_valgrind_finds_no_invalid_access_in_an_fmpy_host(fmus, tmp_path):
-    proc, invalid, text = valgrind([sys.executable, HERE, fmus["controller"], fmus["plant"], "1", "5"],
+    proc, invalid, text = valgrind([sys.executable, LOAD_AND_FREE, fmus["controller"], fmus["plant"], "1", "5"],
                                    tmp_path / "vg.log", tmp_path)
     assert proc.returncode == 0 and "freed all" in proc.stdout, proc.stdout + proc.stderr[-3000:]
     assert "ERROR SUMMARY" in text and invalid == [], "\n".join(invalid[:3])
-
-
-if __name__ == "__main__":
-    load_and_free(sys.argv[1], sys.argv[2], *(int(a) for a in sys.argv[3:]))
