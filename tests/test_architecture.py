@@ -21,8 +21,8 @@ LAYERS = {
     "lic.lazy": 0, "lic.host_path": 0, "lic.scenario": 0, "lic.trial": 0,
     "lic.metrics": 1, "lic.build": 1,
     "lic.master": 2, "lic.reference_run": 2, "lic.analysis": 2,
-    "lic.engines": 3, "lic.ssp": 3, "lic.results": 3,
-    "lic.plots": 4,
+    "lic.engines": 3, "lic.results": 3,
+    "lic.plots": 4, "lic.ssp": 4,  # files for other tools, written whole by lic.results.atomic
     "lic.experiment": 5,
     "lic.sweep": 6,
     "lic.cli": 7, "lic.commands": 7,
