@@ -39,6 +39,8 @@ class ScaraPlant(Fmi2Slave):
         self.viscous_friction = list(robot.viscous_friction)
         self.coulomb_friction = list(robot.coulomb_friction)
         self.substeps = robot.substeps
+        self.integrator = robot.integrator
+        self.tolerance = robot.tolerance
         self.env = {"contact_stiffness": env.contact_stiffness,
                     "contact_height": env.contact_height,
                     "contact_damping": env.contact_damping}
@@ -78,7 +80,17 @@ class ScaraPlant(Fmi2Slave):
         v.real_vector("coulomb_friction", lambda: self.coulomb_friction, causality="parameter",
                       units=_FORCE, description="Coulomb friction level Fc{i} of {axis}, >= 0")
         v.integer("substeps", lambda: self.substeps, lambda value: setattr(self, "substeps", value),
-                  causality="parameter", description="fixed RK4 sub-steps per communication step, in [1, 10000]")
+                  causality="parameter",
+                  description="integration sub-steps per sample, the fewest (more where the "
+                              "error estimate exceeds tolerance), in [1, 10000]")
+        v.string("integrator", lambda: self.integrator, lambda value: setattr(self, "integrator", value),
+                 causality="parameter",
+                 description="integration method of a sub-step: dop853 (default, with error control), "
+                             "rk4, rk6 or the others of scara_plant.integrators.METHODS")
+        v.real("tolerance", lambda: self.tolerance, lambda value: setattr(self, "tolerance", value),
+               causality="parameter", unit="m",
+               description="local error tolerance of a sub-step [m, rad], in [0, 1] (0: always "
+                           "substeps); only for a method with an error estimate (dop853)")
         for name, unit, desc in (
                 ("contact_stiffness", "N/m", "environment stiffness K_s of (6), in [0, 1e9] (0: no plane)"),
                 ("contact_height", "m", "height X_s of the undeformed plane: contact while z1 < X_s"),
@@ -122,7 +134,8 @@ class ScaraPlant(Fmi2Slave):
         try:
             robot = ScaraParameters(viscous_friction=tuple(self.viscous_friction),
                                     coulomb_friction=tuple(self.coulomb_friction),
-                                    substeps=self.substeps, **self.params)
+                                    substeps=self.substeps, integrator=self.integrator,
+                                    tolerance=self.tolerance, **self.params)
             env = EnvironmentParameters(**self.env)
             for i, value in enumerate(self.X0):
                 if not math.isfinite(value):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import hashlib
+import importlib
 import os
 from pathlib import Path
 import shutil
@@ -27,6 +28,9 @@ class FmuSource:
     script: Path
     packages: tuple
     documentation: Path | None = None
+    native: str | None = None
+    """Module whose ``build_library()`` compiles the FMU's native kernels into its package
+    before the package is copied in, and whose ``library_name()`` names them (or None)."""
 
 
 CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
@@ -34,7 +38,7 @@ CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "Learni
                        ROOT / "fmu_src" / "documentation")
 PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                   (ROOT / "plant" / "scara_plant", ROOT / "fmu_common"),
-                  ROOT / "plant" / "documentation")
+                  ROOT / "plant" / "documentation", native="scara_plant.native")
 SOURCES = (CONTROLLER, PLANT)
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                  "canHandleVariableCommunicationStepSize": False}
@@ -57,7 +61,21 @@ def _source_digest(source: FmuSource) -> str:
     digest.update(fmu_loader.source_digest().encode())
     digest.update(b"loader" if fmu_loader.find_compiler() else b"no compiler")
     digest.update(repr(sorted(BUILD_OPTIONS.items())).encode())
+    if source.native:  # the compiled kernels, or their absence (the Python kernels run)
+        native = importlib.import_module(source.native)
+        digest.update(native.library_name().encode() if native.find_compiler() else b"python")
     return digest.hexdigest()
+
+
+def _build_native(source: FmuSource) -> None:
+    """Compile the FMU's native kernels (same results as their Python form, faster); without
+    a C compiler the Python form runs, which ``lic build`` says."""
+    if not source.native:
+        return
+    native = importlib.import_module(source.native)
+    if native.build_library() is None:
+        print(f"lic build: no C compiler found: {source.name}.fmu runs its kernels as Python "
+              "(same results, several times slower)", file=sys.stderr)
 
 
 def _embed_loader(fmu: Path) -> None:
@@ -85,6 +103,7 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
     digest = _source_digest(source)
     if not force and _is_current(out_dir, source, digest):
         return fmu
+    _build_native(source)
     with tempfile.TemporaryDirectory(prefix="lic-build-") as tmp:
         project_files = []
         for package in source.packages:

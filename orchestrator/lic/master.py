@@ -249,7 +249,7 @@ def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
     r, env = scenario.robot, scenario.environment_for(contact_height)
     p = {name: getattr(r, name) for name in ("m1", "m2", "m3", "a2", "a3", "gravity",
                                              "coulomb_velocity")}
-    p["substeps"] = r.substeps
+    p["substeps"], p["integrator"], p["tolerance"] = r.substeps, r.integrator, r.tolerance
     p["step_size"] = scenario.grid.step_size  # the plant's sample grid (the controller's)
     for i in range(3):
         p[f"viscous_friction[{i + 1}]"] = r.viscous_friction[i]

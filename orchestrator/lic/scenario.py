@@ -9,7 +9,7 @@ of it; unknown sections or keys are errors. Sections and keys::
                    torque_limit, divergence_bound (SafetyLimits; 0 = off)
     [trajectory]   the reference (33), see lic_controller.reference.ReferenceTrajectory
     [robot]        m1, m2, m3, a2, a3, gravity, viscous_friction, coulomb_friction,
-                   coulomb_velocity, substeps
+                   coulomb_velocity, substeps, integrator, tolerance
     [environment]  contact_stiffness, contact_height, contact_height_variation, contact_damping
     [noise]        position_std, velocity_std, force_std (added to the measurements), seeded
     [master]       algorithm ("gauss-seidel" or "jacobi")
@@ -58,7 +58,8 @@ DEFAULT_SCENARIO: dict = {
     "robot": {
         "m1": 1.5, "m2": 1.5, "m3": 1.0, "a2": 0.35, "a3": 0.30, "gravity": 9.81,
         "viscous_friction": [10.0, 0.5, 0.2], "coulomb_friction": [4.0, 0.4, 0.2],
-        "coulomb_velocity": 0.02, "substeps": 1,
+        "coulomb_velocity": 0.02, "substeps": 1, "integrator": "dop853",
+        "tolerance": 1e-11,
     },
     "environment": {
         "contact_stiffness": 5000.0, "contact_height": -0.02,
