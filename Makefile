@@ -1,8 +1,9 @@
 # Two commands do all the set-up on a machine with Python >= 3.11 (with venv), gcc and make:
 #   make run    -- create .venv, install the project (runtime dependencies only), run the paper's
 #                  experiment (lic run); about a minute the first time
-#   make test   -- also install the test extra (pytest, ecospy with TBB from PyPI, libcosimpy, ...;
-#                  about 0.9 GB), run the test suite; several minutes
+#   make test   -- also install the test and robots extras (pytest, ecospy with TBB from PyPI,
+#                  libcosimpy, ...; pinocchio and example-robot-data for the URDF robot plant;
+#                  about 1 GB), run the test suite; several minutes
 # Afterwards the command line is .venv/bin/lic (or `. .venv/bin/activate`, then lic).
 PYTHON ?= python3
 VENV   ?= .venv
@@ -20,7 +21,7 @@ $(VENV)/.installed-runtime: pyproject.toml | $(BIN)/python
 	touch $@
 
 $(VENV)/.installed-test: $(VENV)/.installed-runtime
-	$(BIN)/python -m pip install --quiet -e ".[test]"
+	$(BIN)/python -m pip install --quiet -e ".[test,robots]"
 	touch $@
 
 venv: $(VENV)/.installed-runtime

@@ -6,7 +6,8 @@ functions, see :meth:`fmu_common.VariableTable.real_vector`). A co-simulation st
 the same few vector entries every time, so a slave assigns these two functions as its
 ``get_real``/``set_real`` and keeps an index ``value reference -> (attribute, entry)``
 (:func:`vector_index`). For each distinct request (the tuple of value references) a small
-function is generated once per slave class that reads or writes
+function is generated once per slave class and variable count (one class serves FMUs of
+several axis counts, :mod:`fmu_common.axes`) that reads or writes
 ``getattr(slave, attribute)[entry]`` directly; a request with any other variable goes the
 usual way. The values are the same; only the dispatch is shorter.
 """
@@ -14,8 +15,8 @@ from __future__ import annotations
 
 from pythonfmu import Fmi2Slave, Real
 
-_GETTERS: dict = {}  # (slave class, value references) -> function(slave) -> list of values
-_SETTERS: dict = {}  # (slave class, value references) -> function(slave, values)
+_GETTERS: dict = {}  # (slave class, variable count, value references) -> function(slave) -> values
+_SETTERS: dict = {}  # (slave class, variable count, value references) -> function(slave, values)
 
 
 def vector_index(slave, outputs: dict, inputs: dict):
@@ -66,12 +67,12 @@ def _compile(index: dict, vrs: tuple, write: bool):
 
 def get_real(self, vrs):
     """``Fmi2Slave.get_real`` with requests of indexed variables served directly."""
-    key = (type(self), tuple(vrs))
+    key = (type(self), len(self.vars), tuple(vrs))   # one class, several axis counts
     function = _GETTERS.get(key)
     if function is None:
         if len(_GETTERS) > 1024:  # an importer asking for ever new combinations
             _GETTERS.clear()
-        function = _GETTERS.setdefault(key, _compile(self._real_read, key[1], False) or False)
+        function = _GETTERS.setdefault(key, _compile(self._real_read, key[2], False) or False)
     if function is False:
         return Fmi2Slave.get_real(self, vrs)
     return function(self)
@@ -79,12 +80,12 @@ def get_real(self, vrs):
 
 def set_real(self, vrs, values):
     """``Fmi2Slave.set_real`` with requests of indexed variables served directly."""
-    key = (type(self), tuple(vrs))
+    key = (type(self), len(self.vars), tuple(vrs))
     function = _SETTERS.get(key)
     if function is None:
         if len(_SETTERS) > 1024:
             _SETTERS.clear()
-        function = _SETTERS.setdefault(key, _compile(self._real_write, key[1], True) or False)
+        function = _SETTERS.setdefault(key, _compile(self._real_write, key[2], True) or False)
     if function is False:
         return Fmi2Slave.set_real(self, vrs, values)
     function(self, values)

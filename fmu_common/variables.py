@@ -42,10 +42,14 @@ class VariableTable:
     ----------
     slave : pythonfmu.Fmi2Slave
         The slave whose ``register_variable`` is called.
+    axes : sequence of str, optional
+        The names of the task axes that ``{axis}`` in a vector's description gives
+        (default :data:`AXES`, the SCARA's).
     """
 
-    def __init__(self, slave):
+    def __init__(self, slave, axes=None):
         self.slave = slave
+        self.axes = tuple(AXES if axes is None else axes)
         self.units: dict[str, str] = {}  # variable name -> unit
 
     def real(self, name, getter, setter=None, *, causality, description, unit=None,
@@ -71,7 +75,8 @@ class VariableTable:
         """Register ``name[1] .. name[n]`` onto the entries of the sequence ``array_getter()``.
 
         ``units`` is one unit per entry (``None`` for a dimensionless entry);
-        ``description`` may contain ``{i}`` (1-based index) and ``{axis}`` (z1, θ2, θ3).
+        ``description`` may contain ``{i}`` (1-based index) and ``{axis}`` (the axis' name:
+        z1, θ2, θ3 for the SCARA).
         """
         settable = causality in ("input", "parameter") if settable is None else settable
         for i, unit in enumerate(units):
@@ -82,7 +87,7 @@ class VariableTable:
                 array_getter()[i] = value
 
             self.real(f"{name}[{i + 1}]", get, set_ if settable else None, causality=causality,
-                      description=description.format(i=i + 1, axis=AXES[i]), unit=unit,
+                      description=description.format(i=i + 1, axis=self.axes[i]), unit=unit,
                       variability=variability)
 
     def integer(self, name, getter, setter=None, *, causality, description, variability=None):

@@ -19,7 +19,7 @@ LAYERS = {
     # the layers of docs/architecture.md, lowest first; a module may import its own package
     # and the layers below its own, never one beside or above
     "lic.lazy": 0, "lic.host_path": 0, "lic.scenario": 0, "lic.trial": 0,
-    "lic.metrics": 1, "lic.build": 1,
+    "lic.metrics": 1, "lic.build": 1, "lic.robots": 1,
     "lic.master": 2, "lic.reference_run": 2, "lic.analysis": 2,
     "lic.engines": 3, "lic.results": 3,
     "lic.plots": 4, "lic.ssp": 4,  # files for other tools, written whole by lic.results.atomic

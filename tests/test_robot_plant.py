@@ -88,7 +88,7 @@ def test_bad_robot_parameters_are_named():
     assert err.value.name == "robot.substeps"
     with pytest.raises(ParameterError) as err:
         PlaneParameters(normal=(0.0, 0.0, 0.0))
-    assert err.value.name == "environment.normal"
+    assert err.value.name == "environment.contact_normal"
 
 
 def test_without_pinocchio_the_error_names_the_package(monkeypatch):

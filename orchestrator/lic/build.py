@@ -2,6 +2,13 @@
 
 Each FMU bundles its slave script, its numpy-only core package and the shared FMI
 plumbing (:mod:`fmu_common`); nothing of the orchestrator goes in.
+
+* :func:`build_fmus` -- the paper's pair: the 3-axis controller and the SCARA plant;
+* :func:`controller_source` -- the controller for ``N`` task axes of given kinds (length or
+  angle, :mod:`fmu_common.axes`), written into the FMU as ``resources/axes.json``;
+* :func:`robot_plant_source` -- the URDF robot plant (:mod:`robot_plant`, pinocchio) with
+  its URDF bundled;
+* :func:`sources_for` / :func:`build_for` -- the two FMUs a scenario runs on.
 """
 from __future__ import annotations
 
@@ -31,6 +38,16 @@ class FmuSource:
     native: str | None = None
     """Module whose ``build_library()`` compiles the FMU's native kernels into its package
     before the package is copied in, and whose ``library_name()`` names them (or None)."""
+    config: str | None = None
+    """Text of ``resources/axes.json`` (:mod:`fmu_common.axes`: the FMU's axes and build
+    settings), or None (the SCARA's three axes)."""
+    files: tuple = ()
+    """Further files copied into ``resources/`` (a robot plant's URDF)."""
+    checked: tuple = ()
+    """Modules the FMU imports but checks itself when it is initialised (pinocchio for the
+    robot plant: a missing one is reported by the plant's ``exitInitializationMode``, naming
+    the package), so the native layer does not require them before instantiating; they
+    are listed in ``resources/requirements.txt``."""
 
 
 CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
@@ -49,6 +66,12 @@ so a master must not shorten the last step to an arbitrary stop time."""
 
 def _source_digest(source: FmuSource) -> str:
     digest = hashlib.sha256()
+    digest.update(source.name.encode())
+    if source.config is not None:
+        digest.update(source.config.encode())
+    for extra in source.files:
+        digest.update(Path(extra).name.encode())
+        digest.update(Path(extra).read_bytes())
     files = [source.script]
     for package in source.packages:
         files += sorted(p for p in package.rglob("*.py"))
@@ -78,7 +101,7 @@ def _build_native(source: FmuSource) -> None:
               "(same results, several times slower)", file=sys.stderr)
 
 
-def _embed_loader(fmu: Path) -> None:
+def _embed_loader(fmu: Path, checked: tuple = ()) -> None:
     """Replace pythonfmu's binary by the native FMI layer (:mod:`fmu_loader`), which C/C++
     FMI hosts can load and which avoids pythonfmu's binary's defects in every host; without
     a C compiler keep pythonfmu's binary (it needs a Python host) and say so."""
@@ -88,7 +111,21 @@ def _embed_loader(fmu: Path) -> None:
               "Python FMI host (fmpy, ...), with pythonfmu's known defects; install gcc and "
               "rebuild (lic build --force) for the native layer (docs/hosts.md)", file=sys.stderr)
         return
-    fmu_loader.embed_loader(fmu)
+    if not checked:
+        fmu_loader.embed_loader(fmu)
+        return
+    import zipfile
+    with zipfile.ZipFile(fmu) as z:
+        sources = {n: z.read(n) for n in z.namelist() if n.startswith("resources/") and n.endswith(".py")}
+    required = [m for m in fmu_loader.third_party_imports(sources) if m not in checked]
+    fmu_loader.embed_loader(fmu, requires=tuple(required))
+    names = required + [_DISTRIBUTIONS.get(m, m) for m in checked]
+    fmu_loader._rewrite(fmu, {"resources/requirements.txt":
+                              fmu_loader.requirements_text(names).encode()})
+
+
+_DISTRIBUTIONS = {"pinocchio": "pin"}
+"""PyPI names of modules whose distribution importlib cannot find (cmeel wheels)."""
 
 
 def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bool = False) -> Path:
@@ -110,10 +147,19 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
             dest = Path(tmp) / package.name
             shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
             project_files.append(dest)
+        if source.config is not None:
+            from fmu_common.axes import CONFIG_FILE
+            (Path(tmp) / CONFIG_FILE).write_text(source.config, encoding="utf-8")
+            project_files.append(Path(tmp) / CONFIG_FILE)
+        for extra in source.files:
+            dest = Path(tmp) / Path(extra).name
+            shutil.copyfile(extra, dest)
+            project_files.append(dest)
         doc = source.documentation if source.documentation and source.documentation.exists() else None
-        built = FmuBuilder.build_FMU(source.script, dest=tmp, project_files=project_files,
+        out = Path(tmp) / "out"
+        built = FmuBuilder.build_FMU(source.script, dest=out, project_files=project_files,
                                      documentation_folder=doc, **BUILD_OPTIONS)
-        _embed_loader(Path(built))
+        _embed_loader(Path(built), source.checked)
         partial = out_dir / f".{source.name}.fmu.partial"
         shutil.copyfile(built, partial)
         os.replace(partial, fmu)
@@ -127,17 +173,19 @@ def _is_current(out_dir: Path, source: FmuSource, digest: str) -> bool:
     return fmu.exists() and stamp.exists() and stamp.read_text() == digest
 
 
-def stale_fmus(out_dir: str | os.PathLike = "build") -> list[str]:
-    """The file names of the FMUs :func:`build_fmus` would build into ``out_dir`` (missing,
-    or built from other sources); empty when both are up to date."""
+def stale_fmus(out_dir: str | os.PathLike = "build", sources: dict | None = None) -> list[str]:
+    """The file names of the FMUs of ``sources`` (role -> :class:`FmuSource`; default the
+    paper's pair, :data:`SOURCES`) missing in ``out_dir`` or built from other sources;
+    empty when all are up to date."""
     out_dir = Path(out_dir)
-    return [f"{s.name}.fmu" for s in SOURCES if not _is_current(out_dir, s, _source_digest(s))]
+    chosen = SOURCES if sources is None else tuple(sources.values())
+    return [f"{s.name}.fmu" for s in chosen if not _is_current(out_dir, s, _source_digest(s))]
 
 
-def build_notice(out_dir: str | os.PathLike = "build") -> str | None:
+def build_notice(out_dir: str | os.PathLike = "build", sources: dict | None = None) -> str | None:
     """What a command says before it builds the FMUs (a build takes seconds and prints
     nothing itself), or ``None`` when they are up to date."""
-    stale = stale_fmus(out_dir)
+    stale = stale_fmus(out_dir, sources)
     if not stale:
         return None
     return (f"building {' and '.join(stale)} into {out_dir} (first use, or their sources "
@@ -148,3 +196,105 @@ def build_fmus(out_dir: str | os.PathLike = "build", force: bool = False) -> dic
     """Build both FMUs; returns ``{"controller": path, "plant": path}``."""
     return {"controller": build_fmu(CONTROLLER, out_dir, force),
             "plant": build_fmu(PLANT, out_dir, force)}
+
+
+# -- the controller for N axes, the URDF robot plant ------------------------------------------
+def controller_source(units, names=None) -> FmuSource:
+    """The controller FMU for the task axes of ``units`` (per axis ``"m"``: a length, or
+    ``"rad"``: an angle; :mod:`fmu_common.axes`).
+
+    The SCARA's three axes are :data:`CONTROLLER` itself (no ``axes.json``); any other
+    layout is the FMU ``LearningImpedanceController_<N>axes``.
+
+    Parameters
+    ----------
+    units : sequence of str
+    names : sequence of str, optional
+        The axes' names in the variables' descriptions (default
+        :func:`fmu_common.axes.default_names`).
+    """
+    from fmu_common.axes import SCARA, AxisLayout, default_names
+
+    units = tuple(units)
+    layout = AxisLayout(units, tuple(names) if names is not None else default_names(units))
+    if layout == SCARA:
+        return CONTROLLER
+    from dataclasses import replace
+    return replace(CONTROLLER, name=f"{CONTROLLER.name}_{layout.n}axes", config=layout.to_json())
+
+
+ROBOT_DOCUMENTATION = ROOT / "plant" / "robot_documentation"
+
+
+def robot_plant_source(robot=None) -> FmuSource:
+    """The ``RobotPlant`` FMU of a URDF robot (:mod:`robot_plant`), its URDF bundled.
+
+    The robot's URDF, end-effector frame and task joints fix the FMU (its axes, the names
+    and units of its joint parameters); the other fields of ``robot`` are the defaults of
+    its parameters, and ``X0``'s default is the task-space position at
+    ``robot.initial_configuration``. Building needs pinocchio (and, for the default robot,
+    example-robot-data).
+
+    Parameters
+    ----------
+    robot : robot_plant.RobotParameters, optional
+        Default: example-robot-data's UR5 (:class:`robot_plant.RobotParameters`'s defaults).
+
+    Raises
+    ------
+    robot_plant.RobotDependencyError
+        pinocchio or example-robot-data is missing (the message names the package).
+    """
+    from fmu_common.axes import AxisLayout
+    from robot_plant import PlaneParameters, RobotParameters, RobotPlant
+    from robot_plant.model import describe_joints
+    from robot_plant.task_space import task_axes
+
+    robot = RobotParameters() if robot is None else robot
+    plant = RobotPlant(robot, PlaneParameters(stiffness=0.0))
+    names, units = task_axes(plant.robot_model, robot)
+    joints = describe_joints(plant.robot_model)
+    urdf = Path(plant.robot_model.urdf)
+    rm = plant.robot_model
+    defaults = {"end_effector": robot.end_effector, "task_joints": list(robot.task_joints),
+                "gravity": robot.gravity, "coulomb_velocity": robot.coulomb_velocity,
+                "viscous_friction": rm.viscous.tolist(), "coulomb_friction": rm.coulomb.tolist(),
+                "armature": [float(v) for v in rm.model.armature],
+                "initial_configuration": rm.q0.tolist(),
+                "orientation_reference": None if robot.orientation_reference is None
+                else list(robot.orientation_reference),
+                "substeps": robot.substeps, "condition_bound": robot.condition_bound,
+                "rotation_bound": robot.rotation_bound, "X0": list(plant.X)}
+    config = AxisLayout(units, names).to_json(urdf=urdf.name, joints=joints, defaults=defaults)
+    return FmuSource("RobotPlant", ROOT / "plant" / "RobotPlant.py",
+                     (ROOT / "plant" / "robot_plant", ROOT / "fmu_common"),
+                     ROBOT_DOCUMENTATION, config=config, files=(urdf,), checked=("pinocchio",))
+
+
+def structural_robot(robot):
+    """What of a scenario's robot the ``RobotPlant`` FMU is built for.
+
+    For example-robot-data's UR5 (``robot.urdf == ""``, no task joints) its end-effector
+    frame, with the other parameters at :class:`robot_plant.RobotParameters`' defaults: the
+    master sets them all per trial, so changing them rebuilds nothing. Another robot keeps
+    all its values as the FMU's defaults (the UR5's would not fit it)."""
+    from robot_plant import RobotParameters
+
+    if robot.urdf or robot.task_joints:
+        return robot
+    return RobotParameters(end_effector=robot.end_effector)
+
+
+def sources_for(scenario) -> dict[str, FmuSource]:
+    """``{"controller": ..., "plant": ...}``: the FMUs ``scenario`` runs on (the paper's pair
+    for the SCARA; the controller of its axes and the ``RobotPlant`` of its robot)."""
+    controller = controller_source(scenario.units, scenario.axis_names)
+    if scenario.plant == "scara":
+        return {"controller": controller, "plant": PLANT}
+    return {"controller": controller, "plant": robot_plant_source(structural_robot(scenario.robot))}
+
+
+def build_for(scenario, out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:
+    """Build the two FMUs of ``scenario`` (:func:`sources_for`) into ``out_dir``; returns
+    ``{"controller": path, "plant": path}``."""
+    return {role: build_fmu(source, out_dir, force) for role, source in sources_for(scenario).items()}

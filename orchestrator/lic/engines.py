@@ -48,7 +48,8 @@ class FmuEngine:
     memory_file : str
         Controller memory file ("" for none).
     build_dir : path
-        Where the FMUs are built (:func:`lic.build.build_fmus`).
+        Where the FMUs are built (:func:`lic.build.build_for`: the scenario's controller and
+        plant).
     """
 
     name = "fmu"
@@ -63,10 +64,10 @@ class FmuEngine:
         self.cosim = None
 
     def __enter__(self):
-        from .build import build_fmus
+        from .build import build_for
         from .master import CoSimulation
 
-        paths = build_fmus(self.build_dir)
+        paths = build_for(self.scenario, self.build_dir)
         cosim = CoSimulation(paths["controller"], paths["plant"], controller_name=self.key,
                              algorithm=self.scenario.master, memory_file=self.memory_file)
         try:
@@ -130,9 +131,13 @@ class InProcessEngine:
         else:
             self.controller.learning = learning
             self.controller.next_trial()
+        stops = (SignalError,)
+        if self.scenario.plant == "robot":        # the plant refused a step (a singularity)
+            from .robots import PLANT_ERRORS
+            stops += PLANT_ERRORS
         try:
             rec = run_trial_in_process(self.scenario, self.controller, k, contact_height)
-        except SignalError as exc:
+        except stops as exc:
             raise TrialStopped(exc) from None
         return rec, self.controller.saturated_samples
 

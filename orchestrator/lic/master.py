@@ -24,6 +24,7 @@ from __future__ import annotations
 
 from ctypes import addressof, byref, c_double, c_int, c_size_t, c_uint, c_void_p
 from dataclasses import dataclass
+import json
 import os
 import time
 
@@ -227,7 +228,8 @@ class _Fmu:
 
 
 def controller_parameters(scenario: Scenario, learning: bool, memory_file: str = "") -> dict:
-    """The controller FMU's parameters for a scenario."""
+    """The controller FMU's parameters for a scenario (its built-in reference: the paper's
+    (33) as ``reference.*``, or the waypoints as the JSON text ``reference.waypoints``)."""
     t, g, grid, ref = scenario.target, scenario.gains, scenario.grid, scenario.trajectory
     p = {}
     for name, values in (("M_m", t.inertia), ("C_m", t.damping), ("K_m", t.stiffness),
@@ -239,13 +241,21 @@ def controller_parameters(scenario: Scenario, learning: bool, memory_file: str =
     p.update({"lead": g.lead, "step_size": grid.step_size, "samples": grid.samples,
               "learning": bool(learning), "use_builtin_reference": True,
               "memory_file": memory_file})
-    for name in scenario.data["trajectory"]:
-        p[f"reference.{name}"] = getattr(ref, name)
+    if scenario.data["trajectory"]["kind"] == "paper":
+        for name in scenario.data["trajectory"]:
+            if name != "kind":
+                p[f"reference.{name}"] = getattr(ref, name)
+    else:
+        p["reference.waypoints"] = json.dumps(ref.waypoints())
     return p
 
 
 def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
-    """The plant FMU's parameters for one trial of a scenario."""
+    """The plant FMU's parameters for one trial of a scenario (the SCARA's, or the
+    ``RobotPlant``'s: :func:`lic.robots.plant_parameters`)."""
+    if scenario.plant == "robot":
+        from .robots import plant_parameters as robot_plant_parameters
+        return robot_plant_parameters(scenario, contact_height)
     r, env = scenario.robot, scenario.environment_for(contact_height)
     p = {name: getattr(r, name) for name in ("m1", "m2", "m3", "a2", "a3", "gravity",
                                              "coulomb_velocity")}
@@ -275,8 +285,8 @@ class Call:
         ``fmi2GetReal`` into the record, ``fmi2SetReal`` from it, ``fmi2DoStep`` over
         ``[t_j, t_j + h)``, or the sensors measuring this sample's plant outputs.
     signals : tuple of str
-        Signals of the record (:data:`lic.trial.SIGNALS`, three values each) that are read
-        or written, contiguous in the record row (:data:`_COLUMNS`) and in this order.
+        Signals of the record (:data:`lic.trial.SIGNALS`, one value per task axis each) that
+        are read or written, contiguous in the record row (:func:`_columns`) and in this order.
     sample : {0, -1}
         ``set``: the values of this sample ``j`` or of the previous one (``T_{j-1}``; zero
         before the first sample).
@@ -322,9 +332,13 @@ ORDERINGS = {
 """The master algorithms as data: the calls of one sample ``j``, in order (see the module
 docstring). :meth:`CoSimulation.run_trial` steps every sample through the algorithm's calls."""
 
-_COLUMNS = {"X": 0, "Xdot": 3, "F": 6, "T": 9, "z": 12, "m": 15, "Xddot": 18}
-"""First column of each signal in a row of the per-trial record buffer."""
-_WIDTH = 21
+_ORDER = ("X", "Xdot", "F", "T", "z", "m", "Xddot")
+
+
+def _columns(n: int) -> dict:
+    """First column of each signal in a row of the per-trial record buffer (``n`` task axes:
+    ``X`` at 0, ``Xdot`` at ``n``, ...; the row is ``7 n`` wide)."""
+    return {name: k * n for k, name in enumerate(_ORDER)}
 
 
 class CoSimulation:
@@ -356,26 +370,33 @@ class CoSimulation:
         except Exception:
             self.controller.close()
             raise
+        self.n = sum(1 for v in self.controller.md.modelVariables
+                     if v.causality == "output" and v.name.startswith("T["))
+        """The task axes of the controller FMU."""
 
     def run_trial(self, scenario: Scenario, trial: int, contact_height: float,
                   learning: bool | None = None, samples: int | None = None) -> TrialRecord:
         """Run one trial (or its first ``samples`` samples: a trial cut short)."""
         learning = scenario.learning if learning is None else learning
+        if scenario.n != self.n:
+            raise ValueError(f"the scenario has {scenario.n} task axes, the controller FMU "
+                             f"{self.n} (build it with lic build --axes {scenario.n})")
         grid = scenario.grid
         h, n_total = grid.step_size, grid.samples
         n = n_total if samples is None else int(samples)
         c, p = self.controller, self.plant
         c.start(controller_parameters(scenario, learning, self.memory_file), grid.duration)
         p.start(plant_parameters(scenario, contact_height), grid.duration)
-        rec = TrialRecord.empty(trial, n, h, contact_height)
-        noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
+        rec = TrialRecord.empty(trial, n, h, contact_height, self.n)
+        noise = MeasurementNoise.of(scenario, trial, n_total)
         calls = self._calls(n, h, noise)
         buf, _ = self._buffer(n)
         start = time.perf_counter()
         self._step(n, h, calls)
         rec.wall_time_s = time.perf_counter() - start
-        for name, column in _COLUMNS.items():
-            getattr(rec, name)[:] = buf[:, column:column + 3]
+        axes = self.n
+        for name, column in _columns(axes).items():
+            getattr(rec, name)[:] = buf[:, column:column + axes]
         rec.completed = n == n_total
         rec.extra["controller_trial_index"] = c.get_integer("trial")
         return rec
@@ -389,20 +410,20 @@ class CoSimulation:
     def _buffer(self, n: int):
         cached = getattr(self, "_buffer_cache", None)
         if cached is None or cached[0].shape[0] != n:
-            buf = np.zeros((n, _WIDTH))
+            buf = np.zeros((n, len(_ORDER) * self.n))
             cached = self._buffer_cache = (buf, {})
         return cached
 
     def _rows(self, n: int, column: int, sample: int = 0) -> list:
         """Pointers to column ``column`` of every row (``sample = -1``: of the row before;
-        before the first row, to three zeros)."""
+        before the first row, to zeros)."""
         buf, rows = self._buffer(n)
         key = (column, sample)
         if key not in rows:
             base, stride = buf.ctypes.data + column * 8, buf.strides[0]
             at = [c_void_p(base + j * stride) for j in range(n)]
             if sample == -1:
-                zeros = rows[("zeros", column)] = (c_double * _WIDTH)()  # kept with the list
+                zeros = rows[("zeros", column)] = (c_double * buf.shape[1])()  # kept with the list
                 at = [c_void_p(addressof(zeros))] + at[:-1]
             rows[key] = at
         return rows[key]
@@ -413,13 +434,15 @@ class CoSimulation:
         buf, _ = self._buffer(n)
         fmus = {"controller": self.controller, "plant": self.plant}
         measured = None
+        axes = self.n
+        columns = _columns(axes)
         if noise.active:
-            measured = (c_double * 9)()
+            measured = (c_double * (3 * axes))()
             measured_at = [measured] * n
 
             def measure(_component, _references, _count, j):   # called as a get/set is
-                y = buf[j, :9].tolist()
-                mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
+                y = buf[j, :3 * axes].tolist()
+                mx, mxd, mf = noise.apply(j, y[0:axes], y[axes:2 * axes], y[2 * axes:3 * axes])
                 measured[:] = mx + mxd + mf
                 return 0
 
@@ -439,7 +462,7 @@ class CoSimulation:
             if call.measured and measured is not None:
                 at = measured_at
             else:
-                at = self._rows(n, _COLUMNS[call.signals[0]], call.sample)
+                at = self._rows(n, columns[call.signals[0]], call.sample)
             function = fmu._get_real_p if call.action == "get" else fmu._set_real_p
             calls.append((False, function, fmu.component_p, vr, count, at, fmu,
                           "fmi2GetReal" if call.action == "get" else "fmi2SetReal"))
@@ -451,7 +474,8 @@ class CoSimulation:
         key = (call.fmu, call.signals)
         if key not in cache:
             fmu = self.controller if call.fmu == "controller" else self.plant
-            cache[key] = fmu.references([f"{s}[{i}]" for s in call.signals for i in (1, 2, 3)])
+            cache[key] = fmu.references([f"{s}[{i}]" for s in call.signals
+                                         for i in range(1, self.n + 1)])
         return cache[key]
 
     @staticmethod

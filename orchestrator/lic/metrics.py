@@ -10,15 +10,32 @@ from .trial import TrialRecord
 
 
 def reference_on_grid(scenario: Scenario):
-    """``X_d, Ẋ_d, Ẍ_d`` on the scenario's sample grid, each ``(N, 3)``."""
+    """``X_d, Ẋ_d, Ẍ_d`` on the scenario's sample grid, each ``(N, n)``."""
     return scenario.trajectory.sample(scenario.grid.times())
 
 
 def trial_impedance_error(scenario: Scenario, record: TrialRecord, reference=None) -> np.ndarray:
-    """``w_k(t_j)`` of (36), shape ``(N, 3)`` [N, N m]."""
+    """``w_k(t_j)`` of (36), shape ``(N, n)`` [N, N m]."""
     xd, xd_dot, xd_ddot = reference if reference is not None else reference_on_grid(scenario)
     return impedance_error(scenario.target, xd - record.X, xd_dot - record.Xdot,
                            xd_ddot - record.Xddot, record.F)
+
+
+def contact_force(scenario: Scenario, force: np.ndarray) -> np.ndarray:
+    """The plane's push per sample [N]: the SCARA's ``f1`` (34), a robot's ``|F_{x,y,z}|``
+    (``F = [f n, 0, 0, 0]``, so ``f``); ``force`` of shape ``(N, n)``."""
+    axes = scenario.contact_axes
+    if len(axes) == 1:
+        return force[:, axes[0]]
+    return np.sqrt(np.sum(force[:, list(axes)] ** 2, axis=1))
+
+
+def contact_coordinate(scenario: Scenario, position: np.ndarray) -> np.ndarray:
+    """Where the tool is along the plane's normal [m], to compare with ``X_s``: the SCARA's
+    ``z1``, a robot's ``n · p``; ``position`` of shape ``(N, n)``."""
+    if scenario.plant == "scara":
+        return position[:, 0]
+    return position[:, :3] @ np.asarray(scenario.environment.normal)
 
 
 def trial_metrics(scenario: Scenario, record: TrialRecord, reference=None) -> dict:
@@ -26,6 +43,7 @@ def trial_metrics(scenario: Scenario, record: TrialRecord, reference=None) -> di
     reference = reference if reference is not None else reference_on_grid(scenario)
     w = trial_impedance_error(scenario, record, reference)
     e = reference[0] - record.X
+    f = contact_force(scenario, record.F)
     return {
         "trial": int(record.trial),
         "rms_impedance_error": rms(w).tolist(),
@@ -33,8 +51,8 @@ def trial_metrics(scenario: Scenario, record: TrialRecord, reference=None) -> di
         "rms_trajectory_error": rms(e).tolist(),
         "max_abs_trajectory_error": np.max(np.abs(e), axis=0).tolist(),
         "rms_z": rms(record.z).tolist(),
-        "max_contact_force": float(np.max(record.F[:, 0])),
-        "contact_samples": int(np.count_nonzero(record.F[:, 0] > 0.0)),
+        "max_contact_force": float(np.max(f)),
+        "contact_samples": int(np.count_nonzero(f > 0.0)),
         "contact_height": float(record.contact_height),
         "wall_time_s": float(record.wall_time_s),
     }

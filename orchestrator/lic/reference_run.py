@@ -3,7 +3,9 @@
 It follows the master's orderings (:data:`lic.master.ORDERINGS`; Gauss-Seidel: plant outputs
 -> controller -> plant; Jacobi: both step on the previous exchange) and adds the same
 measurement noise (:class:`lic.trial.MeasurementNoise`), so the FMU path reproduces it bit
-for bit (``tests/test_master_paths.py``).
+for bit (``tests/test_master_paths.py``). The plant core is the SCARA's
+(:class:`scara_plant.plant.ScaraPlant`) or, for ``plant.kind = "robot"``, the URDF robot's
+(:func:`lic.robots.make_plant`).
 """
 from __future__ import annotations
 
@@ -35,15 +37,21 @@ def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceContro
     """Step one trial of the cores; the controller must be at the start of a trial."""
     grid = scenario.grid
     h, samples = grid.step_size, grid.samples
-    plant = ScaraPlant(scenario.robot, scenario.environment_for(contact_height),
-                       scenario.trajectory.initial_position())
-    rec = TrialRecord.empty(trial, samples, h, contact_height)
-    noise = MeasurementNoise(scenario.noise, scenario.seed, trial, samples)
+    if scenario.plant == "scara":
+        plant = ScaraPlant(scenario.robot, scenario.environment_for(contact_height),
+                           scenario.trajectory.initial_position())
+        position, velocity = "q", "qd"        # joint space = task space (J = I)
+    else:
+        from .robots import make_plant
+        plant = make_plant(scenario, contact_height)
+        position, velocity = "X", "Xdot"
+    rec = TrialRecord.empty(trial, samples, h, contact_height, scenario.n)
+    noise = MeasurementNoise.of(scenario, trial, samples)
     jacobi = scenario.master == "jacobi"
-    torque = [0.0, 0.0, 0.0]
+    torque = [0.0] * scenario.n
     start = time.perf_counter()
     for j in range(samples):
-        x, x_dot, force = plant.q, plant.qd, plant.force
+        x, x_dot, force = getattr(plant, position), getattr(plant, velocity), plant.force
         rec.X[j], rec.Xdot[j], rec.F[j] = x, x_dot, force
         mx, mxd, mf = noise.apply(j, x, x_dot, force)
         T, z, m = controller.step(mx, mxd, mf)

@@ -6,8 +6,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 SIGNALS = ("X", "Xdot", "Xddot", "F", "T", "m", "z")
-"""Recorded signals, each of shape ``(N, 3)``: plant outputs at ``t_j`` (``Ẍ`` is the
-acceleration reached at ``t_j``), controller outputs of sample ``j``."""
+"""Recorded signals, each of shape ``(N, n)`` (``n`` task axes, 3 for the SCARA): plant
+outputs at ``t_j`` (``Ẍ`` is the acceleration reached at ``t_j``), controller outputs of
+sample ``j``."""
 
 
 @dataclass
@@ -29,8 +30,9 @@ class TrialRecord:
     extra: dict = field(default_factory=dict)
 
     @classmethod
-    def empty(cls, trial: int, samples: int, step_size: float, contact_height: float):
-        z = lambda: np.zeros((samples, 3))  # noqa: E731
+    def empty(cls, trial: int, samples: int, step_size: float, contact_height: float,
+              axes: int = 3):
+        z = lambda: np.zeros((samples, axes))  # noqa: E731
         return cls(trial, np.arange(samples) * step_size, z(), z(), z(), z(), z(), z(), z(),
                    float(contact_height))
 
@@ -51,23 +53,36 @@ class MeasurementNoise:
         Trial index.
     samples : int
         Samples per trial.
+    axes : int
+        Task axes ``n``.
+    force_axes : tuple of int
+        The axes the force sensor measures (the SCARA's f1 (34); a robot's position axes).
     """
 
-    def __init__(self, noise: dict, seed: int, trial: int, samples: int):
+    def __init__(self, noise: dict, seed: int, trial: int, samples: int, axes: int = 3,
+                 force_axes: tuple = (0,)):
         stds = (noise.get("position_std", 0.0), noise.get("velocity_std", 0.0),
                 noise.get("force_std", 0.0))
         self.active = any(s > 0.0 for s in stds)
+        self.axes = axes
         if self.active:
             rng = np.random.default_rng([seed, trial, 7919])
-            draw = rng.standard_normal((3, samples, 3))
+            draw = rng.standard_normal((3, samples, axes))
             self.position = draw[0] * stds[0]
             self.velocity = draw[1] * stds[1]
             self.force = draw[2] * stds[2]
-            self.force[:, 1:] = 0.0  # the force sensor measures f1 only (34)
+            unmeasured = [i for i in range(axes) if i not in force_axes]
+            self.force[:, unmeasured] = 0.0  # the force sensor measures f1 only (34)
+
+    @classmethod
+    def of(cls, scenario, trial: int, samples: int) -> "MeasurementNoise":
+        """The noise of ``trial`` of ``scenario`` (its axes and the force sensor's)."""
+        return cls(scenario.noise, scenario.seed, trial, samples, scenario.n, scenario.contact_axes)
 
     def apply(self, j: int, x, x_dot, force):
         if not self.active:
             return x, x_dot, force
-        return ([x[i] + self.position[j, i] for i in range(3)],
-                [x_dot[i] + self.velocity[j, i] for i in range(3)],
-                [force[i] + self.force[j, i] for i in range(3)])
+        n = self.axes
+        return ([x[i] + self.position[j, i] for i in range(n)],
+                [x_dot[i] + self.velocity[j, i] for i in range(n)],
+                [force[i] + self.force[j, i] for i in range(n)])

@@ -27,12 +27,17 @@ class RobotDependencyError(ImportError):
     """pinocchio or example-robot-data is not installed."""
 
 
+INSTALL_HINT = ("pip install pin example-robot-data (the project's extra: "
+                "pip install -e '.[robots]')")
+"""How to install what the robot plant needs, as its messages say."""
+
+
 def require_pinocchio():
     """The ``pinocchio`` module, or :class:`RobotDependencyError` naming the package."""
     if pin is None:
         raise RobotDependencyError(
-            "the robot plant needs pinocchio: install the PyPI package 'pin' "
-            "(pip install pin, or the project's extra: pip install -e '.[robots]')")
+            f"the robot plant needs pinocchio (PyPI package 'pin') in the Python that runs "
+            f"it: {INSTALL_HINT}")
     return pin
 
 
@@ -47,9 +52,8 @@ def default_urdf() -> str:
         dist = importlib.metadata.distribution("example-robot-data")
     except importlib.metadata.PackageNotFoundError:
         raise RobotDependencyError(
-            "the default robot (UR5) comes from example-robot-data: install the PyPI package "
-            "'example-robot-data' (pip install example-robot-data, or the project's extra: "
-            "pip install -e '.[robots]'), or give robot.urdf") from None
+            "the default robot (UR5) comes from example-robot-data (PyPI package "
+            f"'example-robot-data'): {INSTALL_HINT}; or give robot.urdf") from None
     for f in dist.files or ():
         if str(f).replace("\\", "/").endswith(UR5_URDF):
             path = str(dist.locate_file(f))
@@ -90,6 +94,18 @@ class RobotModel:
     @property
     def nv(self) -> int:
         return self.model.nv
+
+
+def describe_joints(robot_model: RobotModel) -> list[dict]:
+    """Per velocity index (the order of ``q``): ``{"name": joint name, "unit": "rad" or "m"}``
+    (a revolute or a prismatic joint)."""
+    model = robot_model.model
+    out = [None] * model.nv
+    for name, joint in zip(list(model.names)[1:], list(model.joints)[1:]):
+        short = joint.shortname()
+        prismatic = "Prismatic" in short or short.startswith("JointModelP")
+        out[joint.idx_v] = {"name": str(name), "unit": "m" if prismatic else "rad"}
+    return out
 
 
 def load_model(robot: RobotParameters) -> RobotModel:

@@ -196,12 +196,12 @@ class PlaneParameters:
     damping: float = 0.0
 
     def __post_init__(self):
-        n = _numbers("environment.normal", self.normal, -1e6, 1e6, size=3, scalar_ok=False)
+        n = _numbers("environment.contact_normal", self.normal, -1e6, 1e6, size=3, scalar_ok=False)
         norm = math.sqrt(sum(v * v for v in n))
         if not norm > 1e-12:
-            raise ParameterError("environment.normal", list(n), "a non-zero vector of 3 numbers")
+            raise ParameterError("environment.contact_normal", list(n), "a non-zero vector of 3 numbers")
         object.__setattr__(self, "normal", tuple(v / norm for v in n))
-        object.__setattr__(self, "height", _number("environment.height", self.height, -100.0, 100.0))
+        object.__setattr__(self, "height", _number("environment.contact_height", self.height, -100.0, 100.0))
         object.__setattr__(self, "stiffness",
-                           _number("environment.stiffness", self.stiffness, 0.0, 1e9))
-        object.__setattr__(self, "damping", _number("environment.damping", self.damping, 0.0, 1e7))
+                           _number("environment.contact_stiffness", self.stiffness, 0.0, 1e9))
+        object.__setattr__(self, "damping", _number("environment.contact_damping", self.damping, 0.0, 1e7))

@@ -38,6 +38,20 @@ from .model import RobotModel, require_pinocchio
 from .parameters import ParameterError, RobotParameters
 
 
+def task_axes(robot_model: RobotModel, robot: RobotParameters) -> tuple[tuple, tuple]:
+    """``(names, units)`` of the coordinates of ``X``: ``x, y, z`` [m], ``phi_x, phi_y, phi_z``
+    [rad], then the task joints by name (their unit: ``"rad"`` or ``"m"``)."""
+    from .model import describe_joints
+
+    joints = describe_joints(robot_model)
+    names = ["x", "y", "z", "phi_x", "phi_y", "phi_z"]
+    units = ["m"] * 3 + ["rad"] * 3
+    for index in robot_model.task_joint_indices:
+        names.append(joints[index]["name"])
+        units.append(joints[index]["unit"])
+    return tuple(names), tuple(units)
+
+
 class SingularityError(ValueError):
     """The task-space coordinates are singular (or about to be) at this configuration.
 
