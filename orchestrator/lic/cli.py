@@ -19,6 +19,7 @@ import re
 import sys
 
 from lic_controller.memory import MemoryFileError
+from robot_plant.model import RobotDependencyError
 
 from .results import ResultsError
 from .scenario import PARAMETER_ERRORS, ScenarioError
@@ -26,7 +27,8 @@ from .scenario import PARAMETER_ERRORS, ScenarioError
 COMMANDS = ("build", "run", "analyze", "sweep", "plot", "export_ssp")
 """Modules of :mod:`lic.commands`, in the order ``lic --help`` lists them."""
 
-USER_ERRORS = PARAMETER_ERRORS + (ScenarioError, MemoryFileError, ResultsError, FileNotFoundError)
+USER_ERRORS = PARAMETER_ERRORS + (ScenarioError, MemoryFileError, ResultsError, FileNotFoundError,
+                                  RobotDependencyError)
 """Errors of the user's input: exit status 2 and the one-line message, no traceback."""
 
 ANNOUNCE_BUILD = ("run", "export-ssp")
@@ -124,8 +126,15 @@ def _announce_build(args) -> None:
             return                      # the command itself says what is wrong
     if engine != "fmu":
         return
-    from .build import build_notice
-    notice = build_notice(args.build_dir)
+    from .build import build_notice, sources_for
+    sources = None
+    if getattr(args, "config", None):
+        try:                            # the FMUs of the scenario (a robot's, N axes)
+            from .scenario import load_scenario
+            sources = sources_for(load_scenario(args.config))
+        except Exception:               # noqa: BLE001 - the command itself says what is wrong
+            return
+    notice = build_notice(args.build_dir, sources)
     if notice:
         print(f"lic {args.command}: {notice}", file=sys.stderr, flush=True)
 

@@ -18,6 +18,9 @@ a running one or one copied from another machine alike, and write nothing but th
 * ``rms_impedance_error.png`` -- the RMS of (36) per trial, log scale.
 
 Legends sit outside the axes. ``lic plot DIR`` draws them again for any set of trials.
+A run of ``n`` task axes (a robot plant: ``x, y, z, φx, φy, φz``) has ``n`` rows, each with
+its unit; its contact figure shows the tool along the plane's normal ``n · p`` and the
+push ``|F|``.
 """
 from __future__ import annotations
 
@@ -31,8 +34,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from lic_controller.parameters import ParameterError  # noqa: E402
 
-from .results.reader import (read_final_profile, read_reference, read_summary,  # noqa: E402
-                             read_trial, recorded_trials)
+from .metrics import contact_coordinate, contact_force  # noqa: E402
+from .results.reader import (read_final_profile, read_reference, read_scenario,  # noqa: E402
+                             read_summary, read_trial, recorded_trials)
 
 PLOTS = ("impedance_error.png", "trajectory_error.png", "trajectory.png", "feedforward.png",
          "contact_force.png", "rms_impedance_error.png")
@@ -122,9 +126,42 @@ class _Run:
     recorded: list
     trials: list
     data: dict        # trial -> read_trial(...)
-    xd: np.ndarray    # (N, 3)
+    xd: np.ndarray    # (N, n)
     heights: dict     # trial -> contact height X_s [m]
     final: np.ndarray | None
+    scenario: object = None   # lic.scenario.Scenario of the run
+
+    @property
+    def n(self) -> int:
+        return self.xd.shape[1]
+
+    @property
+    def names(self) -> tuple:
+        """The axes as the figures show them (z1, θ2, θ3; x, ..., φz)."""
+        return self.scenario.axis_labels if self.scenario is not None else JOINTS
+
+    @property
+    def units(self) -> tuple:
+        """Per axis ``"m"`` or ``"rad"``."""
+        return self.scenario.units if self.scenario is not None else ("m", "rad", "rad")
+
+    @property
+    def force_units(self) -> tuple:
+        return tuple("N" if u == "m" else "N m" for u in self.units)
+
+    @property
+    def error_units(self) -> tuple:
+        return tuple("mm" if u == "m" else "mrad" for u in self.units)
+
+    @property
+    def word(self) -> str:
+        """What the rows are: the SCARA's joints (J = I) or a robot's task axes."""
+        return "joint" if self.scenario is None or self.scenario.plant == "scara" else "axis"
+
+    @property
+    def height(self) -> float:
+        """Figure height for ``n`` rows [in]."""
+        return 8.4 if self.n <= 3 else 2.3 * self.n
 
     @property
     def time(self) -> np.ndarray:
@@ -146,7 +183,8 @@ def _read(out_dir: Path, trials) -> _Run:
     chosen = select_trials(recorded, trials)
     heights = {m["trial"]: m.get("contact_height") for m in summary["trials"]}
     return _Run(summary, recorded, chosen, {k: read_trial(out_dir, k) for k in chosen},
-                read_reference(out_dir, summary), heights, read_final_profile(out_dir))
+                read_reference(out_dir, summary), heights, read_final_profile(out_dir),
+                read_scenario(summary))
 
 
 def plot_results(out_dir, trials=None, out=None) -> list[Path]:
@@ -181,21 +219,22 @@ def plot_results(out_dir, trials=None, out=None) -> list[Path]:
 # -- the figures -------------------------------------------------------------------------
 
 def _impedance_error(run: _Run, path: Path) -> Path:
-    return _overlay_and_last(run, path, lambda d: d["w"], (1.0, 1.0, 1.0), FORCE_UNITS,
-                             "w", "Impedance error w (36) per joint (Figs. 5-7)")
+    return _overlay_and_last(run, path, lambda d: d["w"], (1.0,) * run.n, run.force_units,
+                             "w", f"Impedance error w (36) per {run.word} (Figs. 5-7)")
 
 
 def _trajectory_error(run: _Run, path: Path) -> Path:
-    return _overlay_and_last(run, path, lambda d: run.xd - d["X"], (ERROR_SCALE,) * 3,
-                             ERROR_UNITS, "X_d - X", "Trajectory error X_d - X per joint (Figs. 8-10)")
+    return _overlay_and_last(run, path, lambda d: run.xd - d["X"], (ERROR_SCALE,) * run.n,
+                             run.error_units, "X_d - X",
+                             f"Trajectory error X_d - X per {run.word} (Figs. 8-10)")
 
 
 def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str, title: str) -> Path:
-    """Three joints: the trials together (left, bulk scale) and the last alone (right)."""
-    fig = plt.figure(figsize=(12, 8.4), layout="constrained")
-    axes = fig.subplots(3, 2, sharex=True, gridspec_kw={"width_ratios": [1.9, 1]})
+    """Every axis: the trials together (left, bulk scale) and the last alone (right)."""
+    fig = plt.figure(figsize=(12, run.height), layout="constrained")
+    axes = fig.subplots(run.n, 2, sharex=True, gridspec_kw={"width_ratios": [1.9, 1]})
     t, colours = run.time, run.colours
-    for i in range(3):
+    for i in range(run.n):
         left, right = axes[i]
         curves = {k: signal(run.data[k])[:, i] * scales[i] for k in run.trials}
         start = start_transient(curves)
@@ -211,7 +250,7 @@ def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str,
         right.set_title("; ".join(filter(None, (f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {units[i]}",
                                                 note))), fontsize=8, loc="left", color="0.3")
         for ax in (left, right):
-            ax.set_ylabel(f"{symbol}  {JOINTS[i]} [{units[i]}]")
+            ax.set_ylabel(f"{symbol}  {run.names[i]} [{units[i]}]")
         for ax in (left, right):
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
@@ -222,28 +261,48 @@ def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str,
 
 
 def _trajectory(run: _Run, path: Path) -> Path:
-    fig = plt.figure(figsize=(10, 8.4), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
+    fig = plt.figure(figsize=(10, run.height), layout="constrained")
+    axes = fig.subplots(run.n, 1, sharex=True)
     t, colours = run.time, run.colours
-    scales, units = (1e3, 1.0, 1.0), ("mm", "rad", "rad")
+    scales = tuple(1e3 if u == "m" else 1.0 for u in run.units)
+    units = tuple("mm" if u == "m" else "rad" for u in run.units)
+    reference = "reference X_d (33)" if run.word == "joint" else "reference X_d"
     for i, ax in enumerate(axes):
         for k in run.trials:
             ax.plot(t, run.data[k]["X"][:, i] * scales[i], color=colours[k],
                     lw=1.7 if k == run.last else 1.0, label=f"trial {k}")
-        ax.plot(t, run.xd[:, i] * scales[i], "k--", lw=1.1, label="reference X_d (33)")
-        ax.set_ylabel(f"{JOINTS[i]} [{units[i]}]")
+        ax.plot(t, run.xd[:, i] * scales[i], "k--", lw=1.1, label=reference)
+        ax.set_ylabel(f"{run.names[i]} [{units[i]}]")
         ax.grid(True, alpha=0.3)
-    _plane_heights(axes[0], run, 1e3)
+    axis = _contact_axis(run)
+    if axis is not None:
+        _plane_heights(axes[axis], run, 1e3)
     axes[-1].set_xlabel("time t [s]")
-    fig.suptitle("Joint positions X against the reference X_d (33); z1 with the plane X_s "
-                 "of each trial (dotted)")
+    if run.word == "joint":
+        fig.suptitle("Joint positions X against the reference X_d (33); z1 with the plane X_s "
+                     "of each trial (dotted)")
+    else:
+        fig.suptitle("Task-space position X (tool point [mm], rotation vector from the start "
+                     "[rad]) against the reference X_d"
+                     + (f"; {run.names[axis]} with the plane X_s of each trial (dotted)"
+                        if axis is not None else ""))
     _legend_below(fig, axes[0])
     return _save(fig, path)
 
 
+def _contact_axis(run: _Run):
+    """The axis the plane's normal is (z1 for the SCARA; a robot's x, y or z when its normal
+    is one of them), or None."""
+    if run.scenario is None or run.scenario.plant == "scara":
+        return 0
+    normal = np.asarray(run.scenario.environment.normal)
+    hits = np.flatnonzero(np.abs(normal) == 1.0)
+    return int(hits[0]) if hits.size == 1 and normal[hits[0]] > 0 else None
+
+
 def _feedforward(run: _Run, path: Path) -> Path:
-    fig = plt.figure(figsize=(10, 8.4), layout="constrained")
-    axes = fig.subplots(3, 1, sharex=True)
+    fig = plt.figure(figsize=(10, run.height), layout="constrained")
+    axes = fig.subplots(run.n, 1, sharex=True)
     t, colours = run.time, run.colours
     final_label = f"final_profile: m after trial {run.recorded[-1]}"
     for i, ax in enumerate(axes):
@@ -252,7 +311,7 @@ def _feedforward(run: _Run, path: Path) -> Path:
                     lw=1.7 if k == run.last else 1.0, label=f"m_{k}")
         if run.final is not None:
             ax.plot(t, run.final[:, i], "k--", lw=1.0, label=final_label)
-        ax.set_ylabel(f"m {JOINTS[i]} [{FORCE_UNITS[i]}]")
+        ax.set_ylabel(f"m {run.names[i]} [{run.force_units[i]}]")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time t [s]")
     fig.suptitle("Learned feedforward m_k (14) used in trial k (m_0 = 0: feedback only)")
@@ -264,12 +323,19 @@ def _contact_force(run: _Run, path: Path) -> Path:
     fig = plt.figure(figsize=(12, 6.4), layout="constrained")
     top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1, 1.3]})
     t, colours = run.time, run.colours
-    top.plot(t, run.xd[:, 0] * 1e3, "k--", lw=1.1, label="reference z1_d (33)")
+    scara = run.word == "joint"
+    along = (lambda x: x[:, 0]) if run.scenario is None else (
+        lambda x: contact_coordinate(run.scenario, x))
+    push = (lambda f: f[:, 0]) if run.scenario is None else (
+        lambda f: contact_force(run.scenario, f))
+    coordinate = "z1" if scara else "n · p"
+    top.plot(t, along(run.xd) * 1e3, "k--", lw=1.1,
+             label="reference z1_d (33)" if scara else "reference n · p_d")
     for k in run.trials:
         d, c = run.data[k], colours[k]
         lw = 1.7 if k == run.last else 1.0
-        top.plot(t, d["X"][:, 0] * 1e3, color=c, lw=lw)
-        f = d["F"][:, 0]
+        top.plot(t, along(d["X"]) * 1e3, color=c, lw=lw)
+        f = push(d["F"])
         bottom.plot(t, f, color=c, lw=lw, label=_contact_label(k, t, f, run.heights.get(k)))
         touching = np.flatnonzero(f > 0.0)
         if touching.size:
@@ -278,10 +344,17 @@ def _contact_force(run: _Run, path: Path) -> Path:
                 ax.axvline(onset, color=c, lw=0.7, ls=":")
             bottom.plot([onset], [0.0], marker="v", ms=7, color=c, clip_on=False, zorder=4)
     _plane_heights(top, run, 1e3)
-    top.set_ylabel("z1 [mm]")
-    top.set_title("z axis and the plane height X_s of each trial (dotted); contact while "
-                  "z1 < X_s", fontsize=9, loc="left")
-    bottom.set_ylabel("contact force f1 [N]")
+    top.set_ylabel(f"{coordinate} [mm]")
+    if scara:
+        top.set_title("z axis and the plane height X_s of each trial (dotted); contact while "
+                      "z1 < X_s", fontsize=9, loc="left")
+        bottom.set_ylabel("contact force f1 [N]")
+    else:
+        normal = ", ".join(f"{v:g}" for v in run.scenario.environment.normal)
+        top.set_title(f"the tool point along the plane's normal n = [{normal}] and the plane "
+                      "height X_s of each trial (dotted); contact while n · p < X_s",
+                      fontsize=9, loc="left")
+        bottom.set_ylabel("contact force |F| [N]")
     bottom.set_title("contact force; ▼ and the vertical dotted line: contact onset",
                      fontsize=9, loc="left")
     bottom.set_xlabel("time t [s]")
@@ -299,13 +372,15 @@ def _rms_per_trial(run: _Run, path: Path) -> Path:
     rms = np.array([m["rms_impedance_error"] for m in run.summary["trials"]])
     fig = plt.figure(figsize=(9, 4.6), layout="constrained")
     ax = fig.subplots()
-    for i in range(3):
-        ax.semilogy(run.recorded, rms[:, i], "o-", ms=3, label=f"{JOINTS[i]} [{FORCE_UNITS[i]}]")
+    for i in range(run.n):
+        ax.semilogy(run.recorded, rms[:, i], "o-", ms=3,
+                    label=f"{run.names[i]} [{run.force_units[i]}]")
     ax.set_xlabel("trial k")
     ax.set_ylabel("RMS of w_k (36) [N, N m]")
     ax.grid(True, which="both", alpha=0.3)
     ratio = rms[-1] / rms[0]
-    ax.set_title(f"last / first trial: " + ", ".join(f"{JOINTS[i]} {ratio[i]:.3g}" for i in range(3)),
+    ax.set_title("last / first trial: " + ", ".join(f"{run.names[i]} {ratio[i]:.3g}"
+                                                     for i in range(run.n)),
                  fontsize=9, loc="left")
     fig.suptitle("RMS impedance error (36) per trial")
     fig.legend(loc="outside right upper", fontsize=9)

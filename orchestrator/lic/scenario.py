@@ -247,6 +247,11 @@ class Scenario:
         return ("x", "y", "z", "phi_x", "phi_y", "phi_z") + tuple(self.robot.task_joints)
 
     @property
+    def axis_labels(self) -> tuple:
+        """The axes' names as the console and the plots show them (``θ2``, ``φx``)."""
+        return tuple(a.replace("theta", "θ").replace("phi_", "φ") for a in self.axis_names)
+
+    @property
     def contact_axes(self) -> tuple:
         """The axes the plane's force acts on: z1 for the SCARA (34), the position axes for a
         robot (``F = [f n, 0, 0, 0]``)."""

@@ -6,7 +6,8 @@ The ``.ssp`` file is a zip with
   ``plant``), their connectors (inputs, outputs and parameters, with units) and the
   connections of :mod:`lic.master` (plant ``X, Xdot, F`` -> controller, controller ``T`` ->
   plant), the units, and a default experiment of one trial;
-* ``resources/LearningImpedanceController.fmu`` and ``resources/ScaraPlant.fmu``;
+* ``resources/LearningImpedanceController.fmu`` and ``resources/ScaraPlant.fmu`` (for a
+  robot scenario: the controller of its axes and ``RobotPlant.fmu``, :func:`lic.build.sources_for`);
 * ``resources/controller.ssv`` and ``resources/plant.ssv``: the scenario's parameter set
   (System Structure Parameter Values), one file per component, both named after the scenario,
   so that an engine that selects parameter sets by name (ecos: ``init(parameter_set=...)``)
@@ -46,18 +47,18 @@ def _q(prefix: str, tag: str) -> str:
     return f"{{{NS[prefix]}}}{tag}"
 
 
-def _vec(name: str) -> list[str]:
-    return [f"{name}[{i}]" for i in (1, 2, 3)]
+def _vec(name: str, n: int = 3) -> list[str]:
+    return [f"{name}[{i}]" for i in range(1, n + 1)]
 
 
-def connections() -> list[tuple[str, str, str, str]]:
+def connections(axes: int = 3) -> list[tuple[str, str, str, str]]:
     """The connections ``(start element, start connector, end element, end connector)``.
 
     The same as :class:`lic.master.CoSimulation`: plant ``X, Xdot, F`` -> controller,
-    controller ``T`` -> plant.
+    controller ``T`` -> plant, each of ``axes`` entries.
     """
-    out = [(PLANT, v, CONTROLLER, v) for name in ("X", "Xdot", "F") for v in _vec(name)]
-    out += [(CONTROLLER, v, PLANT, v) for v in _vec("T")]
+    out = [(PLANT, v, CONTROLLER, v) for name in ("X", "Xdot", "F") for v in _vec(name, axes)]
+    out += [(CONTROLLER, v, PLANT, v) for v in _vec("T", axes)]
     return out
 
 
@@ -146,14 +147,15 @@ def system_structure_xml(scenario: Scenario, controller_md, plant_md,
     """``SystemStructure.ssd`` of the controller + plant system for ``scenario``."""
     root = Element(_q("ssd", "SystemStructureDescription"), version="1.0", name=scenario.name,
                    generationTool="lic export-ssp")
+    plant = "SCARA plant" if scenario.plant == "scara" else "URDF robot plant"
     system = SubElement(root, _q("ssd", "System"), name=scenario.name,
-                        description="learning impedance controller (Cheah & Wang) and SCARA plant")
+                        description=f"learning impedance controller (Cheah & Wang) and {plant}")
     elements = SubElement(system, _q("ssd", "Elements"))
     elements.append(_component(CONTROLLER, controller_source, controller_md,
                                "resources/controller.ssv"))
     elements.append(_component(PLANT, plant_source, plant_md, "resources/plant.ssv"))
     conns = SubElement(system, _q("ssd", "Connections"))
-    for a, ac, b, bc in connections():
+    for a, ac, b, bc in connections(scenario.n):
         SubElement(conns, _q("ssd", "Connection"), startElement=a, startConnector=ac,
                    endElement=b, endConnector=bc)
     units = _fmu_units(controller_md)
@@ -184,7 +186,8 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = N
         The ``.ssp`` file to write (atomically: temporary file, fsync, rename; created with
         the user's umask, like any file a tool writes for another).
     fmus : dict, optional
-        ``{"controller": path, "plant": path}``; default: :func:`lic.build.build_fmus`.
+        ``{"controller": path, "plant": path}``; default: :func:`lic.build.build_for`
+        (the scenario's two FMUs).
     build_dir : path
         Where the FMUs are built when ``fmus`` is not given.
     memory_file : str
@@ -197,8 +200,8 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = N
     Path of the written file.
     """
     if fmus is None:
-        from .build import build_fmus
-        fmus = build_fmus(build_dir)
+        from .build import build_for
+        fmus = build_for(scenario, build_dir)
     controller_fmu, plant_fmu = Path(fmus["controller"]), Path(fmus["plant"])
     cmd, pmd = _read_model_description(controller_fmu), _read_model_description(plant_fmu)
     learning = scenario.learning if learning is None else learning

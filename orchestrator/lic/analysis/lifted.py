@@ -9,7 +9,9 @@ feedforward reaches. This module holds ``G`` as matrix-free operators:
 * :class:`LiftedLearningMIMO` -- the coupled loop, ``P`` block Toeplitz (:func:`markov_blocks`);
 * :class:`TimeVaryingLearning` -- the loop linearised along the reference at every sample
   (:func:`~lic.analysis.linearize.time_varying_linearization`), products by the chunked
-  state recursion and its adjoint; :func:`time_varying_model` builds it;
+  state recursion and its adjoint; :func:`time_varying_model` builds it for the SCARA,
+  :meth:`TimeVaryingLearning.from_matrices` from any closed loop's matrices (a URDF
+  robot's, :mod:`~lic.analysis.robot`);
 
 each with the spectral radius ``ρ(G)`` (exact when ``G`` is triangular, else ARPACK) and
 ``||G^k||_2`` by power iteration (the transient growth).
@@ -286,6 +288,7 @@ class TimeVaryingLearning(_LiftedMap):
     Parameters
     ----------
     scenario : Scenario
+        A SCARA scenario (for other loops: :meth:`from_matrices`).
     lin : dict
         From :func:`time_varying_linearization`.
     """
@@ -293,16 +296,14 @@ class TimeVaryingLearning(_LiftedMap):
     def __init__(self, scenario: Scenario, lin: dict):
         g = scenario.gains
         h = scenario.grid.step_size
-        self.samples, self.channels = scenario.grid.samples, 3
         jacobi = scenario.master == "jacobi"
-        self._setup(g.learning_gain, g.lead, 2 if jacobi else 1)
         lp, lv, lr = compensator_gains(scenario.target, g)
         phi, gamma = compensator_discretization(g.alpha, h)
         nx = 12 if jacobi else 9
         c = np.zeros((3, nx))
         c[:, :3], c[:, 3:6], c[:, 6:9] = -np.diag(g.a), -np.eye(3), np.eye(3)
         ad, bd, fs = lin["Ad"], lin["Bd"], lin["force"]
-        n = self.samples
+        n = scenario.grid.samples
         a = np.zeros((n, nx, nx))
         comp_in = np.zeros((n, 3, 6))
         comp_in[:, :, :3] = -np.diag(lp)
@@ -321,9 +322,46 @@ class TimeVaryingLearning(_LiftedMap):
             a[:, :6, :6] = ad
             a[:, :6, :] += bd @ k1c
             b[:, :6, :] = bd
+        self._assemble(a, b, c, g.learning_gain, g.lead, 2 if jacobi else 1)
+
+    @classmethod
+    def from_matrices(cls, A, B, C, learning_gain, lead: int, delay: int = 1,
+                      chunk: int = 64) -> "TimeVaryingLearning":
+        """The lifted map of the closed loop ``x[j+1] = A_j x[j] + B_j m[j]``, ``z[j] = C x[j]``.
+
+        Parameters
+        ----------
+        A : ndarray, shape (N, nx, nx)
+            The sampled closed loop (plant, law (13), compensator (16)) at every sample.
+        B : ndarray, shape (N, nx, p)
+            How the feedforward ``m[j]`` enters.
+        C : ndarray, shape (p, nx)
+            ``z = C x`` (15).
+        learning_gain : array_like, shape (p,)
+            ``βk1`` per axis (14).
+        lead : int
+            The update's lead ``L``.
+        delay : int
+            Samples from ``m[j]`` to the first ``z`` it moves (1 under Gauss-Seidel, 2 under
+            Jacobi).
+        chunk : int
+            Samples per chunk of the products (:meth:`_build_chunks`).
+        """
+        model = cls.__new__(cls)
+        model._assemble(np.asarray(A, dtype=float), np.asarray(B, dtype=float),
+                        np.asarray(C, dtype=float), learning_gain, lead, delay, chunk)
+        return model
+
+    def _assemble(self, a, b, c, learning_gain, lead, delay, chunk=64):
+        n, nx = a.shape[0], a.shape[1]
+        if a.shape != (n, nx, nx) or b.shape[:2] != (n, nx) or c.shape != (b.shape[2], nx):
+            raise ValueError(f"A (N, nx, nx), B (N, nx, p), C (p, nx) expected, got "
+                             f"{a.shape}, {b.shape}, {c.shape}")
+        self.samples, self.channels = n, c.shape[0]
+        self._setup(learning_gain, lead, delay)
         self.A, self.B, self.C = a, b, c
         self._at = np.ascontiguousarray(np.swapaxes(a, 1, 2))
-        self._chunks = self._build_chunks(64)
+        self._chunks = self._build_chunks(chunk)
 
     def _build_chunks(self, length: int) -> list:
         """Per chunk of ``length`` samples: ``z_c = O x_c + T u_c``, ``x_{c+1} = Φ x_c + R u_c``.

@@ -74,9 +74,13 @@ def check_at_time(scenario: Scenario, at_time: float | None, name: str = "at_tim
 
 
 def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
-            coulomb: str = "ignore", bounds: dict | None = None,
+            coulomb: str | None = None, bounds: dict | None = None,
             with_response: bool = False, time_varying: bool = False, stride: int = 1) -> dict:
     """All checks for every joint and mode of ``scenario``.
+
+    A URDF robot's scenario (``plant.kind = "robot"``) gets check 5 along the reference per
+    axis instead (:func:`lic.analysis.robot.analyze_robot`; ``at_time``, ``bounds``,
+    ``with_response`` and ``time_varying`` do not apply: its model is always time-varying).
 
     Parameters
     ----------
@@ -87,8 +91,9 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
         ``K`` for the transient growth ``max_{k<=K} ||G^k||``.
     at_time : float, optional
         Linearisation instant on the reference [s] (default the middle of the trial).
-    coulomb : {"ignore", "slope"}
-        Treatment of the smooth Coulomb friction.
+    coulomb : {"ignore", "slope"}, optional
+        Treatment of the smooth Coulomb friction (default: ``"ignore"`` for the SCARA,
+        ``"slope"`` for a robot, whose drives' Coulomb slope dominates its damping).
     bounds : dict, optional
         Bounds for (23) (any of :data:`BOUND_NAMES`); missing ones are estimated.
     with_response : bool
@@ -112,6 +117,16 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
     ParameterError
         ``at_time`` outside the trial (:func:`check_at_time`).
     """
+    if scenario.plant == "robot":
+        for name, given in (("at_time", at_time is not None), ("bounds", bool(bounds)),
+                            ("plot", with_response)):
+            if given:
+                raise ParameterError(name, "given", "nothing for a robot scenario: its learning "
+                                     "map is linearised along the whole reference (no t*, no "
+                                     "frequency response, no bounds of (23))")
+        from .robot import analyze_robot
+        return analyze_robot(scenario, stiffnesses, trials, coulomb or "slope", stride)
+    coulomb = coulomb or "ignore"
     check_at_time(scenario, at_time)
     modes = analysis_modes(scenario, stiffnesses)
     joints: dict = {name: {} for name in JOINTS}
@@ -155,6 +170,8 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
 
 def strip_responses(report: dict) -> dict:
     """A copy of ``report`` without the ``_loop_gain`` arrays (JSON-ready)."""
+    if report.get("plant") == "robot":
+        return report
     out = dict(report)
     out["joints"] = {j: {m: {k: v for k, v in e.items() if k != "_loop_gain"}
                          for m, e in modes.items()} for j, modes in report["joints"].items()}
@@ -169,7 +186,11 @@ do); the JSON document and the sweep columns keep the ASCII names (``theta2``)."
 def format_table(report: dict) -> str:
     """The compact human table: one row per joint and mode, then the coupled θ2-θ3 loop
     (time-invariant, MIMO) and, if computed, the time-varying model (mode ``… LTV``).
-    Joints are named as :data:`SHOWN` says."""
+    Joints are named as :data:`SHOWN` says. A robot's report is
+    :func:`lic.analysis.robot.format_robot_table`'s."""
+    if report.get("plant") == "robot":
+        from .robot import format_robot_table
+        return format_robot_table(report)
     w = 6
     head = (f"{'joint':<{w}} {'mode':<19} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
             f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")

@@ -19,7 +19,9 @@ def register(subparsers) -> None:
         description="Linearise each joint of the sampled closed loop about the reference (free "
                     "motion and contact) and report: compensator passivity, the impedance error "
                     "map (21), the target impedance (28), feedback stability, learning "
-                    "convergence of the lifted trial map, and the theorem's condition (23).")
+                    "convergence of the lifted trial map, and the theorem's condition (23). "
+                    "A URDF robot's scenario: the learning map linearised along the reference "
+                    "with pinocchio's derivatives, per axis and for all axes, in every mode.")
     p.add_argument("--config", metavar="FILE", help="scenario TOML (default: the paper's experiment)")
     p.add_argument("--json", action="store_true", help="print a machine-readable JSON document")
     p.add_argument("--stiffness", metavar="K_S", type=float, nargs="+", default=[],
@@ -31,8 +33,9 @@ def register(subparsers) -> None:
     p.add_argument("--at-time", metavar="T", type=float, default=None,
                    help="linearisation instant on the reference, 0 <= T <= N h [s] "
                         "(default: mid-trial)")
-    p.add_argument("--coulomb", choices=("ignore", "slope"), default="ignore",
-                   help="smooth Coulomb friction: leave out (default) or use its slope")
+    p.add_argument("--coulomb", choices=("ignore", "slope"), default=None,
+                   help="smooth Coulomb friction: leave out or use its slope (default: leave "
+                        "out for the SCARA, its slope for a robot)")
     p.add_argument("--bound", metavar="NAME=VALUE", action="append", default=[],
                    help=f"a bound of the theorem (23), one of {', '.join(BOUND_NAMES)}; "
                         "missing ones are estimated from the plant")

@@ -38,12 +38,26 @@ def register(sub):
 def format_row(m: dict) -> str:
     w = m["rms_impedance_error"]
     e = m["max_abs_trajectory_error"]
+    tail = f"{m['max_contact_force']:7.2f} {m['contact_height'] * 1e3:8.2f} {m['wall_time_s']:6.2f}"
+    if len(w) != 3:                         # N axes (a robot): the columns of header(scenario)
+        return (f"{m['trial']:5d}  " + " ".join(f"{v:8.3g}" for v in w) + "  "
+                + " ".join(f"{v * 1e3:8.3f}" for v in e) + "  " + tail)
     return (f"{m['trial']:5d}  {w[0]:10.4g} {w[1]:10.4g} {w[2]:10.4g}  "
-            f"{e[0] * 1e3:8.3f} {e[1] * 1e3:8.4f} {e[2] * 1e3:8.4f}  "
-            f"{m['max_contact_force']:7.2f} {m['contact_height'] * 1e3:8.2f} {m['wall_time_s']:6.2f}")
+            f"{e[0] * 1e3:8.3f} {e[1] * 1e3:8.4f} {e[2] * 1e3:8.4f}  " + tail)
 
 
 HEADER = ("trial   rms w_z1   rms w_θ2   rms w_θ3   |e_z1|mm |e_θ2|mrad |e_θ3|mrad  F_max N  X_s mm  time s")
+
+
+def header(scenario) -> str:
+    """The per-trial table's header for ``scenario``'s axes (:data:`HEADER` for the SCARA)."""
+    if scenario.n == 3:
+        return HEADER
+    names = scenario.axis_labels
+    w = " ".join(f"{'w_' + a:>8}" for a in names)
+    e = " ".join(f"{'|e_' + a + '|' + ('mm' if u == 'm' else 'mrad'):>8}"
+                 for a, u in zip(names, scenario.units))
+    return f"trial  {w}  {e}  F_max N  X_s mm  time s   (w: RMS of (36) [N, N m])"
 
 
 def run(args) -> int:
@@ -64,8 +78,10 @@ def run(args) -> int:
             print(f"lic run: error: --resume goes on with the run as it was; it takes no "
                   f"{', '.join(clash)}", file=sys.stderr)
             return 2
+        from lic.results import read_scenario, read_summary
+
         print(f"resuming the run in {args.resume}")
-        print(HEADER)
+        print(header(read_scenario(read_summary(args.resume))))
         result = resume_run(args.resume, build_dir=args.build_dir, progress=not args.no_progress,
                             keep_records=False, on_trial=on_trial)
         print(f"went on at trial {result.extra['resumed_at']}"
@@ -84,7 +100,7 @@ def run(args) -> int:
     print(f"scenario {scenario.name}: {scenario.trials} trials of {scenario.grid.samples} samples "
           f"at {1.0 / scenario.grid.step_size:g} Hz, engine {args.engine}, master {scenario.master}")
     print(f"memory file: {memory_file}" + (" (fresh start)" if args.fresh else ""))
-    print(HEADER)
+    print(header(scenario))
     result = run_scenario(scenario, engine=args.engine, build_dir=args.build_dir, out_dir=out,
                           progress=not args.no_progress, keep_records=False,
                           memory_file=memory_file, on_trial=on_trial, fresh=args.fresh,
@@ -97,8 +113,10 @@ def report(result, memory_file: str = "") -> int:
     w = result.rms_impedance_error()
     if len(w) >= 2:
         ratio = w[-1] / w[0]
-        print(f"RMS impedance error, last / first trial: z1 {ratio[0]:.3g}, θ2 {ratio[1]:.3g}, "
-              f"θ3 {ratio[2]:.3g}; {result.wall_time_s:.1f} s")
+        names = result.scenario.axis_labels
+        print("RMS impedance error, last / first trial: "
+              + ", ".join(f"{a} {r:.3g}" for a, r in zip(names, ratio))
+              + f"; {result.wall_time_s:.1f} s")
     print(f"results: {result.out_dir}")
     if result.failure is not None:
         f = result.failure
