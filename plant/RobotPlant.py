@@ -15,6 +15,7 @@ input ``T`` is refused (fmi2Discard). No output is ever NaN.
 """
 import math
 import os
+import re
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
@@ -278,8 +279,8 @@ class RobotPlant(Fmi2Slave):
         except SingularityError as exc:
             if before is not None:
                 core.set_state(before)      # the doStep is not taken: the state stays at t
-            self.log(f"doStep at t = {current_time!r}: {exc}; the plant stays at t (the step "
-                     f"is discarded)", Fmi2Status.error)
+            self.log(f"doStep at t = {current_time!r}: {_fmu_names(str(exc))}; the plant stays "
+                     f"at t (the step is discarded)", Fmi2Status.error)
             return False
         except ParameterError as exc:       # substeps too few for the fastest mode
             self.log(f"doStep at t = {current_time!r}: {_fmu_names(str(exc))}", Fmi2Status.error)
@@ -319,4 +320,4 @@ class RobotPlant(Fmi2Slave):
 def _fmu_names(message: str) -> str:
     """The core's messages name the scenario keys (``robot.substeps``); the FMU's parameters
     are named without the section ``robot.``."""
-    return message.replace("'robot.", "'").replace("robot.substeps", "substeps")
+    return re.sub(r"\brobot\.(?=[a-z_])", "", message)

@@ -6,15 +6,9 @@ Needs the optional ``robots`` extra (pinocchio, example-robot-data); skipped wit
 from __future__ import annotations
 
 import importlib.metadata
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT / "plant") not in sys.path:    # until robot_plant is a package of pyproject.toml
-    sys.path.insert(0, str(ROOT / "plant"))
 
 pytest.importorskip(
     "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")

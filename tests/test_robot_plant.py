@@ -7,15 +7,10 @@ from __future__ import annotations
 import importlib.metadata
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
-
-ROOT = Path(__file__).resolve().parents[1]
-if str(ROOT / "plant") not in sys.path:    # until robot_plant is a package of pyproject.toml
-    sys.path.insert(0, str(ROOT / "plant"))
 
 pin = pytest.importorskip(
     "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")

@@ -37,6 +37,14 @@ class TrialStopped(Exception):
         return {"trial": int(trial), "kind": kind, "reason": text}
 
 
+def _check_plant(scenario: Scenario) -> None:
+    """A robot scenario's plant checked against its model before any trial
+    (:func:`lic.robots.check_plant`); nothing to do for the SCARA (its scenario says all)."""
+    if scenario.plant == "robot":
+        from .robots import check_plant
+        check_plant(scenario)
+
+
 class FmuEngine:
     """Trials through the two FMUs (built into ``build_dir`` when their sources changed).
 
@@ -67,6 +75,7 @@ class FmuEngine:
         from .build import build_for
         from .master import CoSimulation
 
+        _check_plant(self.scenario)
         paths = build_for(self.scenario, self.build_dir)
         cosim = CoSimulation(paths["controller"], paths["plant"], controller_name=self.key,
                              algorithm=self.scenario.master, memory_file=self.memory_file)
@@ -117,6 +126,7 @@ class InProcessEngine:
         self.controller = None
 
     def __enter__(self):
+        _check_plant(self.scenario)
         return self
 
     def run_trial(self, k: int, contact_height: float, learning: bool) -> tuple[TrialRecord, int]:

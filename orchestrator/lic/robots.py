@@ -29,6 +29,31 @@ def make_plant(scenario: Scenario, contact_height: float):
                       scenario.trajectory.initial_position())
 
 
+def check_plant(scenario: Scenario) -> None:
+    """Build the scenario's plant core once, so that what only the model can check (the
+    URDF, the frame, one value per joint, a start pose ``X_d(0)`` the robot reaches away from
+    singularities) is refused before any trial, on either engine, with the key named.
+
+    Raises
+    ------
+    robot_plant.ParameterError, robot_plant.RobotDependencyError
+    """
+    from robot_plant.parameters import ParameterError
+
+    start = [round(v, 6) for v in scenario.trajectory.initial_position()]
+    try:
+        make_plant(scenario, scenario.contact_height)
+    except SingularityError as exc:
+        raise ParameterError("trajectory.waypoints", f"X_d(0) = {start}",
+                             f"a start pose of the reference away from singularities ({exc})") from None
+    except ParameterError as exc:
+        if exc.name != "initial_position":
+            raise
+        raise ParameterError("trajectory.waypoints", f"X_d(0) = {start}",
+                             f"{exc.allowed}; or change robot.initial_configuration, "
+                             f"robot.condition_bound") from None
+
+
 def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
     """The ``RobotPlant`` FMU's parameters for one trial of a robot scenario.
 

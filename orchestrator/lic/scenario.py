@@ -302,6 +302,7 @@ def scenario_from_dict(data: dict) -> Scenario:
     if plant == "scara" and n != 3:
         raise ParameterError("controller.axes", n, "3 for the SCARA (X = [z1, θ2, θ3]); a robot "
                                                    "plant (plant.kind = \"robot\") for other counts")
+    robot = _robot_parameters(r, n) if plant == "robot" else None   # its axes, before the gains'
     units = _axis_units(c["units"], n, plant)
     try:
         target = TargetImpedance(*(_joint_vector(f"controller.{k}", c[k], n)
@@ -323,7 +324,6 @@ def scenario_from_dict(data: dict) -> Scenario:
         robot = ScaraParameters(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in r.items()})
         env = EnvironmentParameters(e["contact_stiffness"], e["contact_height"], e["contact_damping"])
     else:
-        robot = _robot_parameters(r, n)
         env = PlaneParameters(e["contact_normal"], e["contact_height"], e["contact_stiffness"],
                               e["contact_damping"])
     noise = {k: _number(f"noise.{k}", v, 0.0, 1e3) for k, v in data["noise"].items()}
