@@ -6,7 +6,7 @@ Run from the project folder (needs the ``robots`` extra: pinocchio, example-robo
     .venv/bin/python benchmarks/bench_robot_plant.py --samples 1200   # a shorter replay
 
 1. A trial of the UR5 task (``examples/ur5-plane.toml``'s plant, reference and gains; the
-   learned profile of trial 0, i.e. feedback only) is run in-process and its joint torques
+   learned profile of trial 0, i.e. feedback only) is run on the cores and its joint torques
    ``τ_j`` (held over each sample) are recorded.
 2. The torque sequence is replayed open loop with fixed-step RK4 and 1, 2, 4, 8 sub-steps
    per sample (the plant's integrator, with its split at the plane's surface), and with
@@ -27,26 +27,26 @@ from __future__ import annotations
 
 import argparse
 import statistics
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from lic.reference_run import make_controller, run_in_process
+from lic.robots import make_plant
+from lic.scenario import load_scenario
+from lic_controller.law import impedance_error, rms
+from lic_controller.memory import MemoryStore
+from robot_plant import RobotPlant
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "plant"))
-sys.path.insert(0, str(ROOT / "examples"))
-
-from robot_plant import RobotPlant  # noqa: E402
-from robot_plant import RobotParameters  # noqa: E402
-from ur5_plane import UR5Task, run  # noqa: E402
 
 
-def record_torques(task: UR5Task, samples: int):
+def record_torques(task, samples: int):
     """A feedback-only trial: initial state and the joint torque held over each sample."""
-    controller = task.controller(learning=False)
-    plant = task.plant(task.heights(1)[0])
+    controller = make_controller(task, store=MemoryStore(), learning=False)
+    plant = make_plant(task, task.contact_heights()[0])
     q0, v0 = plant.q.copy(), plant.qd.copy()
     tau = np.zeros((samples, plant.n))
     h = task.grid.step_size
@@ -118,14 +118,19 @@ def task_errors(plant: RobotPlant, states, ref):
     return pos, rot, force
 
 
-def sample_cost(task: UR5Task, substeps: int, reps: int, chunk: int = 60):
+def with_substeps(task, substeps: int):
+    return task.with_overrides({"robot": {"substeps": substeps}})
+
+
+def sample_cost(task, substeps: int, reps: int, chunk: int = 60):
     """Cost of one plant sample [µs]: ``set_torque``, ``Ẍ``, ``step`` (outputs included).
 
     Process time per chunk of ``chunk`` samples of a recorded trial's torques, over ``reps``
     replays: the smallest chunk and the median (a shared machine inflates the median).
     """
-    controller = task.controller(learning=False)
-    plant = task.plant(task.heights(1)[0])
+    controller = make_controller(task, store=MemoryStore(), learning=False)
+    height = task.contact_heights()[0]
+    plant = make_plant(task, height)
     h = task.grid.step_size
     Ts = []
     for _ in range(task.grid.samples):             # the torques of a real trial
@@ -134,7 +139,7 @@ def sample_cost(task: UR5Task, substeps: int, reps: int, chunk: int = 60):
         plant.step(h, T)
     costs = []
     for _ in range(reps):
-        plant = task.plant(task.heights(1)[0], substeps=substeps)
+        plant = make_plant(with_substeps(task, substeps), height)
         for start in range(0, len(Ts), chunk):
             t = time.process_time()
             for T in Ts[start:start + chunk]:
@@ -160,17 +165,19 @@ def aba_cost(plant: RobotPlant, reps: int = 200, calls: int = 50):
     return min(costs), statistics.median(costs)
 
 
-def closed_loop_difference(task: UR5Task, substeps: int, reference: int = 8, trials: int = 3):
+def closed_loop_difference(task, substeps: int, reference: int = 8, trials: int = 3):
     """Three learning trials with ``substeps`` against ``reference`` sub-steps: the largest
     difference of ``X`` [m, rad] and ``F`` [N] in the last trial and of its RMS (36), relative."""
+    xd, xd_dot, xd_ddot = task.trajectory.sample(task.grid.times())
     out = []
     for s in (substeps, reference):
-        t = UR5Task(**{**task.__dict__,
-                       "robot": RobotParameters(**{**task.robot.__dict__, "substeps": s})})
-        out.append(run(t, trials))
-    (w, _, last), (w_ref, _, last_ref) = out
+        last = run_in_process(with_substeps(task, s), trials)[-1]
+        w = rms(impedance_error(task.target, xd - last.X, xd_dot - last.Xdot,
+                                xd_ddot - last.Xddot, last.F))
+        out.append((last, w))
+    (last, w), (last_ref, w_ref) = out
     return (float(np.max(np.abs(last.X - last_ref.X))), float(np.max(np.abs(last.F - last_ref.F))),
-            float(np.max(np.abs(w[-1] - w_ref[-1]) / w_ref[-1])))
+            float(np.max(np.abs(w - w_ref) / w_ref)))
 
 
 def main(argv=None):
@@ -179,7 +186,7 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=3, help="replays of the trial for the cost")
     ap.add_argument("--substeps", default="1,2,4,8")
     args = ap.parse_args(argv)
-    task = UR5Task.from_file(ROOT / "examples" / "ur5-plane.toml")
+    task = load_scenario(str(ROOT / "examples" / "ur5-plane.toml"))
     h = task.grid.step_size
     plant, q0, v0, tau = record_torques(task, args.samples)
     print(f"replay of {args.samples} samples of a feedback-only UR5 trial "

@@ -44,7 +44,7 @@ class ExperimentResult:
         Time series of every trial (``keep_records=True``), else empty.
     metrics : list of dict
         Per-trial measures (see :func:`lic.metrics.trial_metrics`).
-    final_profile : ndarray, shape (N, 3)
+    final_profile : ndarray, shape (N, n)
         The learned feedforward after the last trial.
     engine : str
     wall_time_s : float

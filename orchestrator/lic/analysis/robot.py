@@ -270,18 +270,18 @@ def predicted_contraction(model: TimeVaryingLearning, z) -> np.ndarray:
 
 def format_robot_table(report: dict) -> str:
     """The human table of :func:`analyze_robot`: one row per axis (and all axes) and mode."""
-    head = (f"{'axis':<6} {'mode':<15} {'ρ(G)':>8} {'||G||':>7} {'max||G^k||':>10} "
+    head = (f"{'axis':<6} {'mode':<19} {'ρ(G)':>8} {'||G||':>7} {'max||G^k||':>10} "
             f"{'peak k':>6}  verdict")
     rows = [head, "-" * len(head)]
     shown = {a: a.replace("phi_", "φ").replace("theta", "θ") for a in report["settings"]["axes"]}
     shown["all"] = "all"
     for mode, groups in report["time_varying"].items():
         for group, e in groups.items():
-            rows.append(f"{shown.get(group, group):<6} {mode + ' LTV':<15} "
+            rows.append(f"{shown.get(group, group):<6} {mode + ' LTV':<19} "
                         f"{e['spectral_radius']:>8.5f} {e['lifted_norm']:>7.4f} "
                         f"{e['transient_growth']:>10.3g} {e['transient_peak_trial']:>6d}  {e['verdict']}")
             if e.get("suggestion"):
-                rows.append(f"{'':<22}-> {e['suggestion']}")
+                rows.append(f"{'':<26}-> {e['suggestion']}")
     s = report["settings"]
     rows.append(f"h = {s['step_size']:.6g} s, N = {s['samples']}, lead = {s['lead']}, master = "
                 f"{s['master']}, horizon K = {s['trials_analyzed']} trials, Coulomb friction: "

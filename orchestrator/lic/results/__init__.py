@@ -6,8 +6,8 @@
   started (``memory_trials_at_start``), so that ``lic run --resume`` knows where to go on;
   ``status`` is ``"running"``, ``"complete"`` or ``"aborted"`` (``aborted`` says why);
 * ``trials.h5`` -- HDF5 (h5py): a group ``trial_000`` ... per trial with datasets ``time``
-  (N,), ``X, Xdot, Xddot, F, T, m, z, w`` (N, 3) (``w`` is the impedance error (36)), and
-  ``final_profile`` (N, 3), the learned feedforward. While the run goes on, each trial is its
+  (N,), ``X, Xdot, Xddot, F, T, m, z, w`` (N, n) (``w`` is the impedance error (36)), and
+  ``final_profile`` (N, n), the learned feedforward. While the run goes on, each trial is its
   own file ``trials/trial_007.h5`` (written to a temporary name, fsynced and renamed) and
   ``trials.h5`` is a small index of HDF5 external links to them, itself replaced atomically:
   a run killed at any moment leaves every finished trial readable. At the end the trials are

@@ -46,7 +46,7 @@ def read_trial(out_dir, trial: int) -> dict:
 
 
 def read_reference(out_dir, summary: dict | None = None):
-    """The reference ``X_d`` (33) of a run on its sample grid ``t_j = j h``, shape ``(N, 3)``
+    """The reference ``X_d`` of a run on its sample grid ``t_j = j h``, shape ``(N, n)``
     [m, rad].
 
     The plots read ``X_d`` only through this function, wherever the folder keeps it; a folder
@@ -69,7 +69,7 @@ def read_reference(out_dir, summary: dict | None = None):
 
 def read_final_profile(out_dir):
     """The learned feedforward after the run's last trial (``m`` (14) the next trial would
-    start from), shape ``(N, 3)`` [N, N m]; ``None`` while the run goes on (the profile is
+    start from), shape ``(N, n)`` [N, N m]; ``None`` while the run goes on (the profile is
     written when the run finishes) or when the folder holds none."""
     path = Path(out_dir) / TIME_SERIES
     try:
