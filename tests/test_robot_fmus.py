@@ -317,3 +317,10 @@ def test_a_robot_scenario_the_model_refuses_is_refused_before_any_trial(build_di
                 run_scenario(ur5.with_overrides(change), trials=1, engine=engine,
                              build_dir=build_dir)
             assert err.value.name == key, engine
+
+
+def test_the_scara_scenario_runs_on_the_paper_pair():
+    from lic.build import PLANT
+    from lic.scenario import default_scenario
+
+    assert sources_for(default_scenario()) == {"controller": CONTROLLER, "plant": PLANT}

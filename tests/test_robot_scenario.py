@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from lic.scenario import (DEFAULT_ROBOT_SCENARIO, PARAMETER_ERRORS, ScenarioError, default_scenario,
                           load_scenario, scenario_from_dict)
@@ -116,3 +117,26 @@ def test_lic_run_reports_a_bad_robot_key_in_one_line(tmp_path, capsys):
                  str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "environment.contact_normal" in err and "3 numbers" in err and "Traceback" not in err
+
+
+ROBOT_VALUES = st.one_of(st.none(), st.booleans(), st.integers(-10**6, 10**6),
+                         st.floats(allow_nan=True, allow_infinity=True), st.text(max_size=5),
+                         st.lists(st.floats(-1e3, 1e3), max_size=7),
+                         st.lists(st.text(max_size=4), max_size=2),
+                         st.dictionaries(st.text(max_size=3), st.integers(), max_size=2))
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.data())
+def test_any_robot_scenario_value_is_accepted_or_refused_with_a_named_error(data):
+    """Any value of any key of a robot scenario is read, or refused with an error naming it."""
+    section = data.draw(st.sampled_from(sorted(k for k, v in DEFAULT_ROBOT_SCENARIO.items()
+                                               if isinstance(v, dict))))
+    key = data.draw(st.sampled_from(sorted(DEFAULT_ROBOT_SCENARIO[section])))
+    value = data.draw(ROBOT_VALUES)
+    try:
+        scenario_from_dict({**ROBOT, section: {**ROBOT.get(section, {}), key: value}})
+    except PARAMETER_ERRORS as exc:
+        assert key in exc.name or key in str(exc), (section, key, value, str(exc))
+    except ScenarioError as exc:
+        assert key in str(exc), (section, key, value, str(exc))

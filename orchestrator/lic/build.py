@@ -288,10 +288,10 @@ def structural_robot(robot):
 def sources_for(scenario) -> dict[str, FmuSource]:
     """``{"controller": ..., "plant": ...}``: the FMUs ``scenario`` runs on (the paper's pair
     for the SCARA; the controller of its axes and the ``RobotPlant`` of its robot)."""
-    controller = controller_source(scenario.units, scenario.axis_names)
     if scenario.plant == "scara":
-        return {"controller": controller, "plant": PLANT}
-    return {"controller": controller, "plant": robot_plant_source(structural_robot(scenario.robot))}
+        return {"controller": CONTROLLER, "plant": PLANT}
+    return {"controller": controller_source(scenario.units, scenario.axis_names),
+            "plant": robot_plant_source(structural_robot(scenario.robot))}
 
 
 def build_for(scenario, out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:

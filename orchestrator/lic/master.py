@@ -341,6 +341,10 @@ def _columns(n: int) -> dict:
     return {name: k * n for k, name in enumerate(_ORDER)}
 
 
+_COLUMNS = _columns(3)
+"""The columns for the SCARA's three axes."""
+
+
 class CoSimulation:
     """Controller and plant FMUs connected, run trial after trial.
 

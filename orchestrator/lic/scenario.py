@@ -181,9 +181,13 @@ def _trajectory_default(plant: str, kind: str) -> dict:
     return {"kind": "waypoints", "waypoints": paper.waypoints()}
 
 
+_ABSENT = object()
+
+
 def _tag(override: dict, section: str):
+    """``override[section]["kind"]``, or :data:`_ABSENT` when it does not say."""
     part = override.get(section) if isinstance(override, dict) else None
-    return part.get("kind") if isinstance(part, dict) else None
+    return part.get("kind", _ABSENT) if isinstance(part, dict) else _ABSENT
 
 
 def merge_scenario(base: dict, override: dict) -> dict:
@@ -193,15 +197,16 @@ def merge_scenario(base: dict, override: dict) -> dict:
     if not isinstance(override, dict):
         raise ScenarioError(f"a scenario is a table of sections, got {type(override).__name__}")
     plant = _tag(override, "plant")
-    if plant is not None and plant != base.get("plant", {}).get("kind", "scara"):
-        if not isinstance(plant, str):
-            raise ScenarioError(f"'plant.kind' must be one of {PLANT_KINDS}, got {plant!r}")
+    if plant is not _ABSENT and plant != base.get("plant", {}).get("kind", "scara"):
+        if not isinstance(plant, str) or plant not in PLANT_KINDS:
+            raise ScenarioError(f"'plant.kind' = {plant!r} is unknown; allowed: "
+                                + ", ".join(repr(k) for k in PLANT_KINDS))
         base = default_data(plant)
     trajectory = _tag(override, "trajectory")
-    if trajectory is not None and trajectory != base["trajectory"].get("kind", "paper"):
-        if not isinstance(trajectory, str):
-            raise ScenarioError(f"'trajectory.kind' must be one of {TRAJECTORY_KINDS}, "
-                                f"got {trajectory!r}")
+    if trajectory is not _ABSENT and trajectory != base["trajectory"].get("kind", "paper"):
+        if not isinstance(trajectory, str) or trajectory not in TRAJECTORY_KINDS:
+            raise ScenarioError(f"'trajectory.kind' = {trajectory!r} is unknown; allowed: "
+                                + ", ".join(repr(k) for k in TRAJECTORY_KINDS))
         base = dict(base, trajectory=_trajectory_default(base["plant"]["kind"], trajectory))
     return merge(base, override)
 
