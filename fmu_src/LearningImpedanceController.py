@@ -49,6 +49,8 @@ class LearningImpedanceController(Fmi2Slave):
         self.k1, self.a = gains.k1.copy(), gains.a.copy()
         self.alpha, self.beta = gains.alpha.copy(), gains.beta.copy()
         self.lead = gains.lead
+        self.q_cutoff, self.q_order = [0.0] * 3, gains.q_order
+        self.accept_other_gains = False
         self.step_size = grid.step_size
         self.samples = grid.samples
         self.learning = True
@@ -104,6 +106,19 @@ class LearningImpedanceController(Fmi2Slave):
                           description=desc, units=units)
         v.integer("lead", lambda: self.lead, self._setter("lead"), causality="parameter",
                   description="lead of the learning update in samples: m_k+1[j] = m_k[j] + beta k1 z_k[j+lead], >= 0")
+        v.real_vector("q_cutoff", lambda: self.q_cutoff, causality="parameter", units=("Hz",) * 3,
+                      description="cut-off of the zero-phase Butterworth Q-filter of the update on "
+                                  "{axis}, m_k+1 = Q(m_k + beta k1 z_k[. + lead]) over the trial; "
+                                  "0: no Q-filter (the paper's (14)), else in (0, 1/(2 step_size))")
+        v.integer("q_order", lambda: self.q_order, self._setter("q_order"), causality="parameter",
+                  description="Butterworth order of one pass of the Q-filter (applied forward "
+                              "and backward: zero phase), in [1, 8]")
+        v.boolean("accept_other_gains", lambda: self.accept_other_gains,
+                  self._setter("accept_other_gains"), causality="parameter",
+                  description="go on from a learned profile (memory_file or this process's) "
+                              "learned with other gains or another Q-filter, with a warning; "
+                              "false: such a profile is refused at initialisation with a "
+                              "message naming what differs")
         v.real("step_size", lambda: self.step_size, self._setter("step_size"), causality="parameter",
                unit="s", description="sample period h of the trial grid; a doStep of k h steps k samples "
                                      "with the inputs held (k a whole number)")
@@ -153,7 +168,8 @@ class LearningImpedanceController(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             target = TargetImpedance(self.M_m, self.C_m, self.K_m)
-            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead)
+            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead,
+                                  q_cutoff=self.q_cutoff, q_order=self.q_order)
             grid = TrialGrid(self.step_size, self.samples)
             limits = SafetyLimits(self.torque_limit, self.divergence_bound)
             if not isinstance(self.memory_file, str):
@@ -162,7 +178,8 @@ class LearningImpedanceController(Fmi2Slave):
             self.core = ControllerCore(target, gains, grid, reference=reference,
                                        learning=self.learning, key=self.instance_name,
                                        memory_file=self.memory_file, limits=limits,
-                                       fresh_start=bool(self.fresh_start))
+                                       fresh_start=bool(self.fresh_start),
+                                       accept_other_gains=bool(self.accept_other_gains))
         except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
             # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
             # the slave twice (host SIGSEGV after a few). The error is logged; the native layer

@@ -1,9 +1,16 @@
 """pythonfmu slave of the SCARA plant and its environment: FMI variables -> the core.
 
-All math is in :mod:`scara_plant`; this class only maps FMI variables onto it. The plant
-lives on the sample grid ``step_size`` like the controller: a ``doStep`` of ``k`` samples
-integrates ``k`` samples of ``step_size`` with the torque held (0: any step, integrated as
-one sample of its own length).
+All math is in :mod:`scara_plant` and :mod:`sensor_models`; this class only maps FMI
+variables onto them. The plant lives on the sample grid ``step_size`` like the controller: a
+``doStep`` of ``k`` samples integrates ``k`` samples of ``step_size`` with the torque held (0:
+any step, integrated as one sample of its own length).
+
+Beside the true ``X, Xdot, F`` it outputs what the robot's sensors measure of them,
+``X_meas, Xdot_meas, F_meas`` (encoders, a velocity estimator, a force sensor, additive
+noise; parameters ``sensor_*``, all off by default, when the measured outputs are the true
+ones bit for bit). The sensors measure at every sample of the grid, so their filters run at
+``step_size`` whatever the communication step; each trial has its own seeded draws
+(``sensor_seed``, ``sensor_trial``).
 """
 import math
 
@@ -16,12 +23,32 @@ from fmu_common.protocol import ERROR, log_text, samples_in_step, step_refusal
 from fmu_common.state import set_state_or_refuse
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
+from sensor_models import SensorModel, SensorParameterError, SensorParameters
 from fmu_common import hot_path
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
 _ACCEL = ("m/s2", "rad/s2", "rad/s2")
 _FORCE = ("N", "N.m", "N.m")
+_HZ = ("Hz", "Hz", "Hz")
+
+_INITIALISATIONS: dict = {}
+"""Instance name -> trials initialised in this process (``sensor_trial = -1``: the trial index)."""
+
+_SENSOR_VECTORS = (  # name, units, description of the per-joint sensor parameters
+    ("position_resolution", _LENGTH, "encoder resolution of {axis} per count, in [0, 1]; 0: exact position"),
+    ("velocity_cutoff", _HZ, "cut-off of the velocity estimator's first-order low-pass on {axis}, "
+                             "0 (the raw backward difference) or below 1/(2 step_size)"),
+    ("force_bias", _FORCE, "constant bias of the force sensor on {axis}, |b| <= 1e6"),
+    ("force_noise_std", _FORCE, "standard deviation of the force sensor's own noise on {axis} "
+                                "(before its low-pass), in [0, 1e3]"),
+    ("force_cutoff", _HZ, "cut-off of the force sensor's first-order low-pass on {axis}, "
+                          "0 (none) or below 1/(2 step_size)"),
+    ("position_std", _LENGTH, "standard deviation of Gaussian noise added to X_meas{i}, in [0, 1e3]"),
+    ("velocity_std", _SPEED, "standard deviation of Gaussian noise added to Xdot_meas{i}, in [0, 1e3]"),
+    ("force_std", _FORCE, "standard deviation of Gaussian noise added to F_meas{i} (where the "
+                          "force sensor reads), in [0, 1e3]"),
+)
 
 
 class ScaraPlant(Fmi2Slave):
@@ -50,6 +77,13 @@ class ScaraPlant(Fmi2Slave):
         self.core = None
         self.X, self.Xdot, self.F = list(self.X0), [0.0] * 3, [0.0] * 3
         self._Xddot = [0.0] * 3
+        # sensor models (sensor_models.SensorParameters), all off
+        self.sensor = {name: [0.0] * 3 for name, _, _ in _SENSOR_VECTORS}
+        self.sensor["force_measured"] = [True, False, False]
+        self.sensor_differentiate_position = False
+        self.sensor_seed, self.sensor_trial, self.sensor_samples = 0, -1, 3600
+        self.sensors = None
+        self.X_meas, self.Xdot_meas, self.F_meas = self.X, self.Xdot, self.F
 
         v = VariableTable(self)
         self._variables = v
@@ -63,6 +97,13 @@ class ScaraPlant(Fmi2Slave):
                       description="acceleration d2X{i}/dt2 of {axis} with the current input T (direct feedthrough)")
         v.real_vector("F", lambda: self.F, causality="output", units=_FORCE,
                       description="contact force F{i} of the environment (6) on {axis}")
+        v.real_vector("X_meas", lambda: self.X_meas, causality="output", units=_LENGTH,
+                      description="position X{i} of {axis} as the sensors measure it (X{i} "
+                                  "with the sensor models off)")
+        v.real_vector("Xdot_meas", lambda: self.Xdot_meas, causality="output", units=_SPEED,
+                      description="velocity dX{i}/dt of {axis} as the sensors measure it")
+        v.real_vector("F_meas", lambda: self.F_meas, causality="output", units=_FORCE,
+                      description="contact force F{i} on {axis} as the force sensor measures it")
         for name, unit, desc in (
                 ("m1", "kg", "mass of link one (the z carriage), > 0"),
                 ("m2", "kg", "mass of link two, > 0"),
@@ -104,8 +145,33 @@ class ScaraPlant(Fmi2Slave):
                causality="parameter", unit="s",
                description="sample period h: a doStep of k h integrates k samples of h with T held "
                            "(k a whole number); 0: any step, integrated as one sample; 0 or in [1e-06, 1]")
+        for name, units, desc in _SENSOR_VECTORS:
+            v.real_vector(f"sensor_{name}", (lambda n=name: self.sensor[n]), causality="parameter",
+                          units=units, description=desc)
+        for i in range(3):
+            v.boolean(f"sensor_force_measured[{i + 1}]", (lambda i=i: self.sensor["force_measured"][i]),
+                      (lambda value, i=i: self.sensor["force_measured"].__setitem__(i, bool(value))),
+                      causality="parameter",
+                      description=f"the force sensor reads channel {i + 1}; the others pass F through")
+        v.boolean("sensor_differentiate_position", lambda: self.sensor_differentiate_position,
+                  lambda value: setattr(self, "sensor_differentiate_position", value),
+                  causality="parameter",
+                  description="Xdot_meas is the low-passed backward difference of X_meas (needs "
+                              "step_size > 0) instead of the velocity plus its noise")
+        v.integer("sensor_seed", lambda: self.sensor_seed, lambda value: setattr(self, "sensor_seed", value),
+                  causality="parameter", description="seed of the sensors' random draws, in [0, 2147483647]")
+        v.integer("sensor_trial", lambda: self.sensor_trial,
+                  lambda value: setattr(self, "sensor_trial", value), causality="parameter",
+                  description="trial index of the draws, >= 0; -1: the number of trials this "
+                              "instance name initialised before in this process (a host that "
+                              "resets the FMU between trials gets new draws every trial)")
+        v.integer("sensor_samples", lambda: self.sensor_samples,
+                  lambda value: setattr(self, "sensor_samples", value), causality="parameter",
+                  description="samples per trial: the draws of a trial come in blocks of this "
+                              "many samples, in [1, 10000000]")
         self._real_read, self._real_write = hot_path.vector_index(
-            self, outputs={"X": "X", "Xdot": "Xdot", "F": "F", "T": "T", "Xddot": "_xddot"},
+            self, outputs={"X": "X", "Xdot": "Xdot", "F": "F", "T": "T", "Xddot": "_xddot",
+                           "X_meas": "X_meas", "Xdot_meas": "Xdot_meas", "F_meas": "F_meas"},
             inputs={"T": "T"})
 
     # the step's getReal/setReal without pythonfmu's per-variable dispatch (same values)
@@ -145,6 +211,7 @@ class ScaraPlant(Fmi2Slave):
                     h == 0.0 or 1e-6 <= h <= 1.0):
                 raise ParameterError("step_size", h, "0 or in [1e-06, 1]")
             self._sample_period = float(h)
+            sensors = self._sensor_model(h)
         except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
             # (FMUs built without a C compiler: fmi2Fatal, the slave released twice, host
             # SIGSEGV); logged instead: the native layer answers fmi2Error (ERROR), every
@@ -155,11 +222,50 @@ class ScaraPlant(Fmi2Slave):
             return ERROR
         self.core = PlantCore(robot, env, self.X0)
         self.core.set_torque(self.T)
+        self.sensors = sensors
         self._publish()
+        self._measure()
+
+    def _sensor_model(self, h):
+        """The sensor models of this trial (``None`` when all are off)."""
+        try:
+            params = SensorParameters(
+                joints=3, differentiate_position=self.sensor_differentiate_position,
+                **{name: tuple(values) for name, values in self.sensor.items()})
+            if params.active and h > 0.0:
+                params.check_step_size(h)
+        except SensorParameterError as exc:   # named as the FMU's parameter
+            raise ParameterError(f"sensor_{exc.name}", exc.value, exc.allowed) from None
+        if not params.active:
+            return None
+        for name, value, high in (("sensor_seed", self.sensor_seed, 2**31 - 1),
+                                  ("sensor_trial", self.sensor_trial, 2**31 - 1),
+                                  ("sensor_samples", self.sensor_samples, 10_000_000)):
+            low = -1 if name == "sensor_trial" else (1 if name == "sensor_samples" else 0)
+            if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
+                raise ParameterError(name, value, f"an integer in [{low}, {high}]")
+        if h == 0.0:
+            raise ParameterError("step_size", h, "a sample period in [1e-06, 1] s when a sensor "
+                                                 "model is on (its filters run on the sample grid)")
+        trial = self.sensor_trial
+        if trial < 0:
+            trial = _INITIALISATIONS.get(self.instance_name, 0)
+            _INITIALISATIONS[self.instance_name] = trial + 1
+        return SensorModel(params, h, self.sensor_seed, trial, self.sensor_samples)
 
     def _publish(self):
         core = self.core
         self.X, self.Xdot, self.F = core.q, core.qd, core.force
+        if self.sensors is None:
+            self.X_meas, self.Xdot_meas, self.F_meas = self.X, self.Xdot, self.F
+
+    def _measure(self):
+        """The sensors measure the state at the current sample."""
+        sensors = self.sensors
+        if sensors is not None:
+            core = self.core
+            self.X_meas, self.Xdot_meas, self.F_meas = sensors.measure(
+                sensors.sample, core.q, core.qd, core.force)
 
     def do_step(self, current_time, step_size):
         core = self.core
@@ -182,11 +288,17 @@ class ScaraPlant(Fmi2Slave):
             return False
         before = core.get_state() if samples > 1 else None
         q, qd, force = core.q, core.qd, core.force   # core.step replaces these lists
+        sensors = self.sensors
+        measured = None if sensors is None else (sensors.get_state(), self.X_meas,
+                                                 self.Xdot_meas, self.F_meas)
         try:
             if core.tau != tau:  # usually set already by the Xddot output (direct feedthrough)
                 core.set_torque(tau)
             for _ in range(samples):
                 core.step(h)
+                if sensors is not None:   # the sensors sample every step_size
+                    self.X_meas, self.Xdot_meas, self.F_meas = sensors.measure(
+                        sensors.sample, core.q, core.qd, core.force)
             problem = None if math.isfinite(sum(core.q) + sum(core.qd)) else "a non-finite state"
         except (ArithmeticError, ValueError) as exc:  # e.g. math domain error for T = 1e300
             problem = f"{type(exc).__name__}: {exc}"
@@ -194,6 +306,9 @@ class ScaraPlant(Fmi2Slave):
             if before is None:
                 before = {"q": q, "qd": qd, "tau": core.tau, "force": force, "qdd": None}
             core.set_state(before)       # the sample is not taken: the state stays at t
+            if measured is not None:
+                sensors.set_state(measured[0])
+                self.X_meas, self.Xdot_meas, self.F_meas = measured[1:]
             self.log(f"doStep at t = {current_time!r}: the input T = {tau} gives {problem}; "
                      f"the plant stays at t (the step is discarded)", Fmi2Status.error)
             return False
@@ -202,9 +317,13 @@ class ScaraPlant(Fmi2Slave):
 
     # -- FMU state: canGetAndSetFMUstate, canSerializeFMUstate (JSON, see fmu_common.state) --
     def _get_fmu_state(self):
-        """The variables' values and the core's state (``q, q̇``, held torque, outputs)."""
+        """The variables' values, the core's state (``q, q̇``, held torque, outputs) and the
+        sensors' (their filters, the sample, the trial of their draws)."""
         core = None if self.core is None else self.core.get_state()
-        return {"variables": variable_values(self), "core": core}
+        sensors = self.sensors
+        return {"variables": variable_values(self), "core": core,
+                "sensors": None if sensors is None or core is None else
+                {"trial": sensors.trial, "state": sensors.get_state()}}
 
     def _set_fmu_state(self, state):
         return set_state_or_refuse(self, state)  # fmu_common.state: ERROR if unusable
@@ -215,10 +334,28 @@ class ScaraPlant(Fmi2Slave):
         if state["core"] is None:
             self.core = None
             self.X, self.Xdot, self.F = (vector(values, name) for name in ("X", "Xdot", "F"))
+            self.X_meas, self.Xdot_meas, self.F_meas = (
+                vector(values, name) for name in ("X_meas", "Xdot_meas", "F_meas"))
             return
+        sensed = state.get("sensors")
         if self.core is None:  # a new instance: build the core from the restored parameters
-            self.exit_initialization_mode()
+            trial = self.sensor_trial
+            if sensed is not None:
+                self.sensor_trial = sensed["trial"]    # the trial of the state, not a new one
+            try:
+                self.exit_initialization_mode()
+            finally:
+                self.sensor_trial = trial
             if self.core is None:
                 raise ValueError(self.init_error)
         self.core.set_state(state["core"])
         self._publish()
+        if self.sensors is not None:
+            if sensed is None or sensed["trial"] != self.sensors.trial:
+                self.sensors = SensorModel(self.sensors.params, self.sensors.step_size,
+                                           self.sensors.seed, sensed["trial"] if sensed else 0,
+                                           self.sensors.samples)
+            if sensed is not None:
+                self.sensors.set_state(sensed["state"])
+            self.X_meas, self.Xdot_meas, self.F_meas = (
+                vector(values, name) for name in ("X_meas", "Xdot_meas", "F_meas"))

@@ -18,6 +18,7 @@ MAX_LINES = 700
 LAYERS = {
     # the layers of docs/architecture.md, lowest first; a module may import its own package
     # and the layers below its own, never one beside or above
+    "lic.sensors": -1,   # the [sensors] section read into the sensor models (lic.scenario uses it)
     "lic.lazy": 0, "lic.host_path": 0, "lic.scenario": 0, "lic.trial": 0,
     "lic.metrics": 1, "lic.build": 1,
     "lic.master": 2, "lic.reference_run": 2, "lic.analysis": 2,

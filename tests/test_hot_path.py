@@ -53,7 +53,7 @@ def test_fast_setreal_writes_what_getreal_reads(slave):
     # parameters can be set only before initialisation: after fmi2Reset)
     s.reset()
     s.setupExperiment(startTime=0.0)
-    parameter = next(n for n in sorted(reals) if n not in inputs and not n.startswith(("X[", "Xdot[", "Xddot[", "F[", "T[", "z[", "m[")))
+    parameter = next(n for n in sorted(reals) if n not in inputs and not n.startswith(("X[", "Xdot[", "Xddot[", "F[", "T[", "z[", "m[", "X_meas[", "Xdot_meas[", "F_meas[")))
     before = s.getReal([reals[parameter]])[0]
     s.setReal([reals[inputs[1]], reals[parameter]], [2.5, before])
     assert s.getReal([reals[inputs[1]], reals[parameter]]) == [2.5, before]

@@ -101,16 +101,42 @@ def test_torque_limit_clips_after_the_q_filter():
     assert np.all(np.abs(profile.feedforward) <= np.array([45.0, 0.5, 0.5]) + 1e-12)
 
 
-def test_a_profile_learned_with_another_q_is_flagged():
+def test_a_profile_learned_with_another_q_is_refused_unless_accepted():
+    from lic_controller.memory import MemoryFileError
     store = MemoryStore()
     run_trials(with_q(5.0), 1, key="k", store=store)
-    c = LearningImpedanceController(paper_target_impedance(), with_q(8.0), GRID, REFERENCE,
+    before = store.peek("k").feedforward.copy()
+    with pytest.raises(MemoryFileError, match=r"q_cutoff: \[5.0, 5.0, 5.0\] in the profile, "
+                                              r"\[8.0, 8.0, 8.0\] now"):
+        LearningImpedanceController(paper_target_impedance(), with_q(8.0), GRID, REFERENCE,
                                     key="k", store=store)
-    assert any("was learned with gains" in w and "'q_cutoff': [5.0, 5.0, 5.0]" in w
-               for w in c.warnings)
+    # the paper's law (no Q) against a profile learned with Q: named too
+    with pytest.raises(MemoryFileError, match=r"q_cutoff: \[5.0, 5.0, 5.0\] in the profile, none"):
+        LearningImpedanceController(paper_target_impedance(), paper_gains(), GRID, REFERENCE,
+                                    key="k", store=store)
+    c = LearningImpedanceController(paper_target_impedance(), with_q(8.0), GRID, REFERENCE,
+                                    key="k", store=store, accept_other_gains=True)
+    assert len(c.warnings) == 1 and "q_cutoff: [5.0, 5.0, 5.0] in the profile" in c.warnings[0]
+    np.testing.assert_array_equal(c.profile.feedforward, before)   # it goes on from it
     same = LearningImpedanceController(paper_target_impedance(), with_q(5.0), GRID, REFERENCE,
                                        key="k", store=store)
     assert same.warnings == []
+
+
+def test_a_profile_learned_with_other_gains_names_each_difference():
+    from lic_controller.memory import MemoryFileError
+    store = MemoryStore()
+    run_trials(paper_gains(), 1, key="g", store=store)
+    g = paper_gains()
+    other = LearningGains([120.0, 12.0, 12.0], g.a, g.alpha, [1.5, 0.5, 1.0], lead=2)
+    with pytest.raises(MemoryFileError) as info:
+        LearningImpedanceController(paper_target_impedance(), other, GRID, REFERENCE, key="g",
+                                    store=store)
+    text = str(info.value)
+    assert "k1: [100.0, 12.0, 12.0] in the profile, [120.0, 12.0, 12.0] now" in text
+    assert "beta: [1.5, 1.0, 1.0] in the profile, [1.5, 0.5, 1.0] now" in text
+    assert "lead: 1 in the profile, 2 now" in text and "alpha" not in text
+    assert "accept_other_gains" in text and "--force" in text
 
 
 def test_controller_state_round_trip_keeps_learning_with_q():

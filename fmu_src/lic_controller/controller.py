@@ -27,7 +27,7 @@ import numpy as np
 
 from .law import compensator_discretization, compensator_gains
 from .learning import learning_update
-from .memory import LearnedProfile, MemoryStore, default_store, gains_record
+from .memory import LearnedProfile, MemoryFileError, MemoryStore, default_store, gains_record
 from .parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance, TrialGrid,
                          check_configuration)
 from .qfilter import QFilter
@@ -93,13 +93,17 @@ class LearningImpedanceController:
     fresh_start : bool
         Forget the profile of ``key`` and move ``memory_file`` aside before loading (once per
         key and file in a process, so that the trials after ``fmi2Reset`` keep learning).
+    accept_other_gains : bool
+        Go on from a profile learned with other gains or another Q-filter (the record of
+        :meth:`LearningGains.record`) with a warning; otherwise such a profile is refused
+        with :class:`~lic_controller.memory.MemoryFileError` naming what differs.
     """
 
     def __init__(self, target: TargetImpedance, gains: LearningGains, grid: TrialGrid,
                  reference: ReferenceTrajectory | None = None, learning: bool = True,
                  key: str = "controller", store: MemoryStore | None = None,
                  memory_file: str = "", limits: SafetyLimits | None = None,
-                 fresh_start: bool = False):
+                 fresh_start: bool = False, accept_other_gains: bool = False):
         if target.n != gains.n:
             raise ValueError(f"target impedance has {target.n} joints but gains have {gains.n}")
         limits = SafetyLimits.none(target.n) if limits is None else limits
@@ -113,6 +117,7 @@ class LearningImpedanceController:
         self.key = key
         self.store = default_store if store is None else store
         self.memory_file = memory_file or ""
+        self.accept_other_gains = bool(accept_other_gains)
         n = target.n
         self.n = n
         with np.errstate(over="ignore", invalid="ignore"):
@@ -133,16 +138,32 @@ class LearningImpedanceController:
         self.moved_memory_file = None
         if fresh_start and not self.store.started_fresh(key, self.memory_file):
             self.moved_memory_file = self.store.start_fresh(key, self.memory_file)
-        self.profile: LearnedProfile = self.store.load(key, grid, n, gains, self.memory_file)
         self.warnings: list[str] = []
-        notice = self.store.load_notice(key)   # a memory file that left this process's history
+        self.profile: LearnedProfile = self._load()
+        self.start_trial()
+
+    def _load(self) -> LearnedProfile:
+        """The committed profile of this key; one learned with other gains or another Q is
+        refused (:class:`MemoryFileError`) unless ``accept_other_gains`` (then a warning)."""
+        profile = self.store.load(self.key, self.grid, self.n, self.gains, self.memory_file)
+        notice = self.store.load_notice(self.key)   # a file that left this process's history
         if notice:
             self.warnings.append(notice)
-        if self.profile.gains_differ(gains):
-            self.warnings.append(
-                f"the learned profile of {key!r} was learned with gains {self.profile.gains}; "
-                f"this controller uses {gains_record(gains)} (learning goes on from it)")
-        self.start_trial()
+        differ = profile.gains_differences(self.gains)
+        if differ:
+            where = f"memory file {self.memory_file!r}" if self.memory_file else "this process"
+            what = "; ".join(differ)
+            if not self.accept_other_gains:
+                raise MemoryFileError(
+                    f"the learned profile of {self.key!r} in {where} was learned with other "
+                    f"gains than this controller's ({what}); learning would go on from a "
+                    f"profile of another law: start fresh (lic run --fresh, FMU parameter "
+                    f"fresh_start = true), use another memory file, or accept it "
+                    f"(lic run --force, FMU parameter accept_other_gains = true)")
+            self.warnings.append(f"the learned profile of {self.key!r} in {where} was learned "
+                                 f"with other gains ({what}); learning goes on from it "
+                                 f"(accept_other_gains)")
+        return profile
 
     # -- trial bookkeeping ----------------------------------------------------------------
     def start_trial(self) -> None:
@@ -288,10 +309,7 @@ class LearningImpedanceController:
 
     def next_trial(self) -> None:
         """Reload the committed profile and start the next trial (what ``fmi2Reset`` does)."""
-        self.profile = self.store.load(self.key, self.grid, self.n, self.gains, self.memory_file)
-        notice = self.store.load_notice(self.key)
-        if notice:
-            self.warnings.append(notice)
+        self.profile = self._load()
         self.start_trial()
 
     # -- FMU state (fmi2GetFMUstate / fmi2SetFMUstate / serialization) ---------------------

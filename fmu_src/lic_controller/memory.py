@@ -133,6 +133,12 @@ class LearnedProfile:
         """True if the profile records gains other than ``gains`` (it was learned with others)."""
         return bool(self.gains) and self.gains != gains_record(gains)
 
+    def gains_differences(self, gains: LearningGains) -> list[str]:
+        """What differs between the law the profile was learned with and ``gains``, one
+        sentence per key (``k1``, ``beta``, ``lead``, ``q_cutoff``, ...); empty if nothing does
+        or the profile records no gains. See :func:`gains_differences`."""
+        return gains_differences(self.gains, gains_record(gains)) if self.gains else []
+
     @classmethod
     def from_document(cls, doc: dict, source: str = "memory file") -> "LearnedProfile":
         if not isinstance(doc, dict) or doc.get("format") != FILE_FORMAT:
@@ -167,6 +173,21 @@ class LearnedProfile:
 
 def gains_record(gains: LearningGains) -> dict:
     return gains.record()
+
+
+_NO_Q = {"q_cutoff": "none (no Q-filter)", "q_order": "none (no Q-filter)"}
+
+
+def gains_differences(recorded: dict, current: dict) -> list[str]:
+    """``recorded`` (a profile's ``gains``) against ``current`` (:meth:`LearningGains.record`):
+    ``"NAME: VALUE in the profile, VALUE now"`` for every key that differs; a key only one
+    of them has is the Q-filter's, absent where Q is off."""
+    out = []
+    for key in sorted(set(recorded) | set(current), key=lambda k: (k.startswith("q_"), k)):
+        old, new = recorded.get(key, _NO_Q.get(key, "none")), current.get(key, _NO_Q.get(key, "none"))
+        if old != new:
+            out.append(f"{key}: {old} in the profile, {new} now")
+    return out
 
 
 def _checksum(body: dict) -> str:

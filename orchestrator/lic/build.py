@@ -37,7 +37,8 @@ CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "Learni
                        (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common"),
                        ROOT / "fmu_src" / "documentation")
 PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
-                  (ROOT / "plant" / "scara_plant", ROOT / "fmu_common"),
+                  (ROOT / "plant" / "scara_plant", ROOT / "plant" / "sensor_models",
+                   ROOT / "fmu_common"),
                   ROOT / "plant" / "documentation", native="scara_plant.native")
 SOURCES = (CONTROLLER, PLANT)
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,

@@ -49,16 +49,20 @@ class FmuEngine:
         Controller memory file ("" for none).
     build_dir : path
         Where the FMUs are built (:func:`lic.build.build_fmus`).
+    accept_other_gains : bool
+        Go on from a memory learned with other gains or another Q-filter (the controller's
+        parameter of that name; ``lic run --force``).
     """
 
     name = "fmu"
 
     def __init__(self, scenario: Scenario, name: str, memory_file: str = "",
-                 build_dir: str | os.PathLike = "build"):
+                 build_dir: str | os.PathLike = "build", accept_other_gains: bool = False):
         from lic_controller.memory import default_store
 
         self.scenario, self.key, self.memory_file = scenario, name, memory_file
         self.build_dir = build_dir
+        self.accept_other_gains = bool(accept_other_gains)
         self.store = default_store   # the FMU instance finds its profile here by name
         self.cosim = None
 
@@ -68,7 +72,8 @@ class FmuEngine:
 
         paths = build_fmus(self.build_dir)
         cosim = CoSimulation(paths["controller"], paths["plant"], controller_name=self.key,
-                             algorithm=self.scenario.master, memory_file=self.memory_file)
+                             algorithm=self.scenario.master, memory_file=self.memory_file,
+                             accept_other_gains=self.accept_other_gains)
         try:
             # the controller's error messages (bad signal, divergence) reach the logger
             cosim.controller.slave.setDebugLogging(True, [])
@@ -108,10 +113,12 @@ class InProcessEngine:
 
     name = "in-process"
 
-    def __init__(self, scenario: Scenario, name: str, memory_file: str = ""):
+    def __init__(self, scenario: Scenario, name: str, memory_file: str = "",
+                 accept_other_gains: bool = False):
         from lic_controller.memory import MemoryStore
 
         self.scenario, self.key, self.memory_file = scenario, name, memory_file
+        self.accept_other_gains = bool(accept_other_gains)
         self.store = MemoryStore()
         self.controller = None
 
@@ -126,7 +133,8 @@ class InProcessEngine:
 
         if self.controller is None:
             self.controller = make_controller(self.scenario, store=self.store, key=self.key,
-                                              memory_file=self.memory_file, learning=learning)
+                                              memory_file=self.memory_file, learning=learning,
+                                              accept_other_gains=self.accept_other_gains)
         else:
             self.controller.learning = learning
             self.controller.next_trial()

@@ -105,6 +105,9 @@ class RunOptions:
         Go on with the run in ``out_dir`` (see :func:`resume_run`).
     overwrite : bool
         Replace a run already in ``out_dir`` (``False``: refuse with ``ResultsError``).
+    force : bool
+        Go on from a memory file learned with other gains or another Q-filter, with a
+        warning (the controller's ``accept_other_gains``), instead of refusing it.
     """
 
     trials: int | None = None
@@ -121,6 +124,7 @@ class RunOptions:
     first_trial: int = 0
     resume: bool = False
     overwrite: bool = True
+    force: bool = False
 
 
 _OPTION_NAMES = frozenset(f.name for f in fields(RunOptions))
@@ -148,9 +152,11 @@ class LearningRun:
         self.reference = reference_on_grid(scenario)
         self.name = options.controller_name or f"controller-{os.getpid()}-{time.monotonic_ns()}"
         if options.engine == FmuEngine.name:
-            self.engine = FmuEngine(scenario, self.name, options.memory_file, options.build_dir)
+            self.engine = FmuEngine(scenario, self.name, options.memory_file, options.build_dir,
+                                    accept_other_gains=options.force)
         else:
-            self.engine = InProcessEngine(scenario, self.name, options.memory_file)
+            self.engine = InProcessEngine(scenario, self.name, options.memory_file,
+                                          accept_other_gains=options.force)
         self.store = self.engine.store
         self.writer = self.bar = self.profile = None
         self.records, self.metrics = [], []
@@ -179,6 +185,13 @@ class LearningRun:
             self.store.start_fresh(self.name, o.memory_file)
         self.profile = self.store.load(self.name, scenario.grid, scenario.target.n,
                                        scenario.gains, o.memory_file)
+        differ = self.profile.gains_differences(scenario.gains)
+        if differ and not o.force:   # refused here, before an FMU starts (the controller would)
+            from lic_controller.memory import MemoryFileError
+            raise MemoryFileError(
+                f"memory file {o.memory_file!r} was learned with other gains than this run's "
+                f"({'; '.join(differ)}); give another memory file, start fresh (--fresh), or "
+                f"go on from it anyway (--force)")
         if o.out_dir is not None:
             from .results import ResultsWriter
             self.writer = ResultsWriter(o.out_dir, scenario, o.engine, memory_file=o.memory_file,

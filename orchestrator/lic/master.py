@@ -15,6 +15,11 @@ Both are data, :data:`ORDERINGS`: the calls of one sample in order (:class:`Call
 values are exchanged before which ``doStep``), which the one stepping loop
 (:meth:`CoSimulation._step`) runs for every sample. A new master algorithm is a new entry.
 
+The sensors are the plant FMU's: it outputs the true ``X, Xdot, F`` (recorded; the impedance
+error (36) is computed from them) and what its sensor models measure, ``X_meas, Xdot_meas,
+F_meas``, which the controller gets (the ``("sensors", "measure")`` call). With the sensor
+models off the two are equal and the controller gets the true outputs directly.
+
 The hot loop calls the FMUs' ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` through ctypes
 directly, with ready-made arguments: the value-reference arrays and pointers into the rows
 of one record buffer, so each value goes from one FMU to the other and into the trial's
@@ -35,7 +40,8 @@ from fmpy.fmi2 import (FMU2Slave, defaultCallbacks, fmi2CallbackFunctions,
 
 from .host_path import demote
 from .scenario import Scenario
-from .trial import MeasurementNoise, TrialRecord
+from .sensors import plant_sensor_parameters
+from .trial import MEASURED_SIGNALS, TrialRecord
 
 _STATUS = {0: "OK", 1: "Warning", 2: "Discard", 3: "Error", 4: "Fatal", 5: "Pending"}
 
@@ -226,26 +232,31 @@ class _Fmu:
             pass
 
 
-def controller_parameters(scenario: Scenario, learning: bool, memory_file: str = "") -> dict:
-    """The controller FMU's parameters for a scenario."""
+def controller_parameters(scenario: Scenario, learning: bool, memory_file: str = "",
+                          accept_other_gains: bool = False) -> dict:
+    """The controller FMU's parameters for a scenario (``accept_other_gains``: go on from a
+    memory learned with other gains or another Q, with a warning, instead of refusing it)."""
     t, g, grid, ref = scenario.target, scenario.gains, scenario.grid, scenario.trajectory
     p = {}
     for name, values in (("M_m", t.inertia), ("C_m", t.damping), ("K_m", t.stiffness),
                          ("k1", g.k1), ("a", g.a), ("alpha", g.alpha), ("beta", g.beta),
                          ("torque_limit", scenario.limits.torque_limit),
-                         ("divergence_bound", scenario.limits.divergence_bound)):
+                         ("divergence_bound", scenario.limits.divergence_bound),
+                         ("q_cutoff", g.q_cutoff)):
         for i, value in enumerate(values):
             p[f"{name}[{i + 1}]"] = float(value)
     p.update({"lead": g.lead, "step_size": grid.step_size, "samples": grid.samples,
               "learning": bool(learning), "use_builtin_reference": True,
-              "memory_file": memory_file})
+              "memory_file": memory_file, "q_order": g.q_order,
+              "accept_other_gains": bool(accept_other_gains)})
     for name in scenario.data["trajectory"]:
         p[f"reference.{name}"] = getattr(ref, name)
     return p
 
 
-def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
-    """The plant FMU's parameters for one trial of a scenario."""
+def plant_parameters(scenario: Scenario, contact_height: float, trial: int = -1) -> dict:
+    """The plant FMU's parameters for trial ``trial`` of a scenario (its contact height, its
+    sensors' draws; ``trial = -1``: the FMU counts its initialisations, for other hosts)."""
     r, env = scenario.robot, scenario.environment_for(contact_height)
     p = {name: getattr(r, name) for name in ("m1", "m2", "m3", "a2", "a3", "gravity",
                                              "coulomb_velocity")}
@@ -259,6 +270,7 @@ def plant_parameters(scenario: Scenario, contact_height: float) -> dict:
     p["environment.contact_damping"] = env.contact_damping
     for i, value in enumerate(scenario.trajectory.initial_position()):
         p[f"X0[{i + 1}]"] = value
+    p.update(plant_sensor_parameters(scenario.sensors, scenario.seed, trial, scenario.grid.samples))
     return p
 
 
@@ -269,11 +281,13 @@ class Call:
     Attributes
     ----------
     fmu : {"plant", "controller", "sensors"}
-        Whose function is called; ``"sensors"`` is the measurement stage between the plant's
-        outputs and the controller's inputs (:class:`lic.trial.MeasurementNoise`).
+        Whose function is called; ``"sensors"`` are the plant FMU's sensor models, between
+        the plant's true outputs and the controller's inputs.
     action : {"get", "set", "step", "measure"}
         ``fmi2GetReal`` into the record, ``fmi2SetReal`` from it, ``fmi2DoStep`` over
-        ``[t_j, t_j + h)``, or the sensors measuring this sample's plant outputs.
+        ``[t_j, t_j + h)``, or the sensors' measurement of this sample (``fmi2GetReal`` of
+        the plant's ``X_meas, Xdot_meas, F_meas`` into the record; none with the sensor
+        models off).
     signals : tuple of str
         Signals of the record (:data:`lic.trial.SIGNALS`, three values each) that are read
         or written, contiguous in the record row (:data:`_COLUMNS`) and in this order.
@@ -281,8 +295,8 @@ class Call:
         ``set``: the values of this sample ``j`` or of the previous one (``T_{j-1}``; zero
         before the first sample).
     measured : bool
-        ``set``: the values as the sensors measured them (the record's when no sensor model
-        is on) rather than the record's.
+        ``set``: the values as the sensors measured them (the true ones when no sensor model
+        is on) rather than the true ones.
     """
 
     fmu: str
@@ -322,9 +336,10 @@ ORDERINGS = {
 """The master algorithms as data: the calls of one sample ``j``, in order (see the module
 docstring). :meth:`CoSimulation.run_trial` steps every sample through the algorithm's calls."""
 
-_COLUMNS = {"X": 0, "Xdot": 3, "F": 6, "T": 9, "z": 12, "m": 15, "Xddot": 18}
+_COLUMNS = {"X": 0, "Xdot": 3, "F": 6, "T": 9, "z": 12, "m": 15, "Xddot": 18,
+            "X_meas": 21, "Xdot_meas": 24, "F_meas": 27}
 """First column of each signal in a row of the per-trial record buffer."""
-_WIDTH = 21
+_WIDTH = 30
 
 
 class CoSimulation:
@@ -340,15 +355,19 @@ class CoSimulation:
         Master algorithm (see the module docstring).
     memory_file : str
         Controller memory file ("" for none).
+    accept_other_gains : bool
+        The controller goes on from a memory learned with other gains or another Q-filter
+        (with a warning) instead of refusing it.
     """
 
     def __init__(self, controller_fmu, plant_fmu, controller_name: str = "controller",
                  plant_name: str = "plant", algorithm: str = "gauss-seidel",
-                 memory_file: str = ""):
+                 memory_file: str = "", accept_other_gains: bool = False):
         if algorithm not in ORDERINGS:
             raise ValueError(f"algorithm must be 'gauss-seidel' or 'jacobi', got {algorithm!r}")
         self.algorithm = algorithm
         self.memory_file = memory_file
+        self.accept_other_gains = bool(accept_other_gains)
         self.logger = _Logger()
         self.controller = _Fmu(controller_fmu, controller_name, self.logger)
         try:
@@ -365,25 +384,29 @@ class CoSimulation:
         h, n_total = grid.step_size, grid.samples
         n = n_total if samples is None else int(samples)
         c, p = self.controller, self.plant
-        c.start(controller_parameters(scenario, learning, self.memory_file), grid.duration)
-        p.start(plant_parameters(scenario, contact_height), grid.duration)
+        c.start(controller_parameters(scenario, learning, self.memory_file,
+                                      self.accept_other_gains), grid.duration)
+        p.start(plant_parameters(scenario, contact_height, trial), grid.duration)
         rec = TrialRecord.empty(trial, n, h, contact_height)
-        noise = MeasurementNoise(scenario.noise, scenario.seed, trial, n_total)
-        calls = self._calls(n, h, noise)
+        calls = self._calls(n, h, scenario.sensors)
         buf, _ = self._buffer(n)
         start = time.perf_counter()
         self._step(n, h, calls)
         rec.wall_time_s = time.perf_counter() - start
         for name, column in _COLUMNS.items():
-            getattr(rec, name)[:] = buf[:, column:column + 3]
+            if name not in MEASURED_SIGNALS:
+                getattr(rec, name)[:] = buf[:, column:column + 3]
+        if scenario.sensors.active:
+            rec.set_measured(*(buf[:, _COLUMNS[name]:_COLUMNS[name] + 3].copy()
+                               for name in MEASURED_SIGNALS))
         rec.completed = n == n_total
         rec.extra["controller_trial_index"] = c.get_integer("trial")
         return rec
 
     # -- the stepping loop -----------------------------------------------------------------
     # Row j of the record buffer holds sample j: X, Xdot, F (plant outputs, also the
-    # controller's inputs), T, z, m (controller outputs; T is also the plant's input) and
-    # Xddot, in the order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and
+    # controller's inputs without sensor models), T, z, m (controller outputs; T is also the
+    # plant's input), Xddot and X_meas, Xdot_meas, F_meas (as the sensors measure), in the order of the value-reference arrays, so fmi2GetReal/fmi2SetReal read and
     # write the record in place and no value passes through Python objects. The buffer and
     # the pointers to its rows are made once per trial length and reused.
     def _buffer(self, n: int):
@@ -407,28 +430,22 @@ class CoSimulation:
             rows[key] = at
         return rows[key]
 
-    def _calls(self, n: int, h: float, noise: MeasurementNoise) -> tuple:
+    def _calls(self, n: int, h: float, sensors) -> tuple:
         """The algorithm's calls made ready for :meth:`_step`: per call ``(doStep?, function,
-        component, value references, count, per-sample pointers, fmu, name)``."""
-        buf, _ = self._buffer(n)
+        component, value references, count, per-sample pointers, fmu, name)``; ``sensors``
+        (with ``.active``, e.g. the scenario's :class:`~sensor_models.SensorParameters`):
+        whether the controller gets the plant's measured outputs."""
         fmus = {"controller": self.controller, "plant": self.plant}
-        measured = None
-        if noise.active:
-            measured = (c_double * 9)()
-            measured_at = [measured] * n
-
-            def measure(_component, _references, _count, j):   # called as a get/set is
-                y = buf[j, :9].tolist()
-                mx, mxd, mf = noise.apply(j, y[0:3], y[3:6], y[6:9])
-                measured[:] = mx + mxd + mf
-                return 0
-
+        measuring = bool(getattr(sensors, "active", sensors))
         calls = []
         for call in ORDERINGS[self.algorithm]:
             if call.action == "measure":
-                if measured is not None:
-                    # its "pointer" of sample j is j itself: it reads row j of the record
-                    calls.append((False, measure, None, None, None, range(n), None, "measure"))
+                if measuring:   # the plant's sensor models: X_meas, Xdot_meas, F_meas
+                    fmu = self.plant
+                    vr, count = self._references(Call("plant", "get", MEASURED_SIGNALS))
+                    calls.append((False, fmu._get_real_p, fmu.component_p, vr, count,
+                                  self._rows(n, _COLUMNS[MEASURED_SIGNALS[0]]), fmu,
+                                  "fmi2GetReal"))
                 continue
             fmu = fmus[call.fmu]
             if call.action == "step":
@@ -436,10 +453,8 @@ class CoSimulation:
                               "fmi2DoStep"))
                 continue
             vr, count = self._references(call)
-            if call.measured and measured is not None:
-                at = measured_at
-            else:
-                at = self._rows(n, _COLUMNS[call.signals[0]], call.sample)
+            first = MEASURED_SIGNALS[0] if call.measured and measuring else call.signals[0]
+            at = self._rows(n, _COLUMNS[first], call.sample)
             function = fmu._get_real_p if call.action == "get" else fmu._set_real_p
             calls.append((False, function, fmu.component_p, vr, count, at, fmu,
                           "fmi2GetReal" if call.action == "get" else "fmi2SetReal"))

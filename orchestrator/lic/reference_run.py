@@ -1,9 +1,10 @@
 """The in-process reference run: the same cores as the FMUs, stepped without FMI.
 
 It follows the master's orderings (:data:`lic.master.ORDERINGS`; Gauss-Seidel: plant outputs
--> controller -> plant; Jacobi: both step on the previous exchange) and adds the same
-measurement noise (:class:`lic.trial.MeasurementNoise`), so the FMU path reproduces it bit
-for bit (``tests/test_master_paths.py``).
+-> sensors -> controller -> plant; Jacobi: both step on the previous exchange) and measures
+the plant with the same sensor models as the plant FMU (:class:`sensor_models.SensorModel`
+of the scenario's ``[sensors]`` and ``[noise]``, seeded per trial), so the FMU path
+reproduces it bit for bit (``tests/test_master_paths.py``).
 """
 from __future__ import annotations
 
@@ -14,20 +15,22 @@ import numpy as np
 from lic_controller.controller import LearningImpedanceController
 from lic_controller.memory import MemoryStore
 from scara_plant.plant import ScaraPlant
+from sensor_models import SensorModel
 
 from .scenario import Scenario
-from .trial import MeasurementNoise, TrialRecord
+from .trial import TrialRecord
 
 
 def make_controller(scenario: Scenario, store: MemoryStore | None = None,
                     key: str = "controller", memory_file: str = "",
-                    learning: bool | None = None) -> LearningImpedanceController:
+                    learning: bool | None = None,
+                    accept_other_gains: bool = False) -> LearningImpedanceController:
     """A core controller with the scenario's impedance, gains, grid and built-in reference."""
     return LearningImpedanceController(
         scenario.target, scenario.gains, scenario.grid, reference=scenario.trajectory,
         learning=scenario.learning if learning is None else learning, key=key,
         store=MemoryStore() if store is None else store, memory_file=memory_file,
-        limits=scenario.limits)
+        limits=scenario.limits, accept_other_gains=accept_other_gains)
 
 
 def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceController,
@@ -38,14 +41,18 @@ def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceContro
     plant = ScaraPlant(scenario.robot, scenario.environment_for(contact_height),
                        scenario.trajectory.initial_position())
     rec = TrialRecord.empty(trial, samples, h, contact_height)
-    noise = MeasurementNoise(scenario.noise, scenario.seed, trial, samples)
+    sensors = SensorModel(scenario.sensors, h, scenario.seed, trial, samples)
+    if sensors.active:
+        rec.set_measured(*(np.zeros((samples, 3)) for _ in range(3)))
     jacobi = scenario.master == "jacobi"
     torque = [0.0, 0.0, 0.0]
     start = time.perf_counter()
     for j in range(samples):
         x, x_dot, force = plant.q, plant.qd, plant.force
         rec.X[j], rec.Xdot[j], rec.F[j] = x, x_dot, force
-        mx, mxd, mf = noise.apply(j, x, x_dot, force)
+        mx, mxd, mf = sensors.measure(j, x, x_dot, force)
+        if sensors.active:
+            rec.X_meas[j], rec.Xdot_meas[j], rec.F_meas[j] = mx, mxd, mf
         T, z, m = controller.step(mx, mxd, mf)
         rec.T[j], rec.z[j], rec.m[j] = T, z, m
         # Gauss-Seidel: the torque of sample j acts over [t_j, t_j+1); Jacobi: both step on

@@ -6,12 +6,14 @@ of it; unknown sections or keys are errors. Sections and keys::
     [trial]        step_size, samples, trials, seed
     [controller]   inertia, damping, stiffness (M_m, C_m, K_m of (32)),
                    k1, a, alpha, beta, lead (gains (22)/(35)), learning,
-                   torque_limit, divergence_bound (SafetyLimits; 0 = off)
+                   torque_limit, divergence_bound (SafetyLimits; 0 = off),
+                   q_cutoff [Hz], q_order (the Q-filter of the update; 0 = off)
     [trajectory]   the reference (33), see lic_controller.reference.ReferenceTrajectory
     [robot]        m1, m2, m3, a2, a3, gravity, viscous_friction, coulomb_friction,
                    coulomb_velocity, substeps, integrator, tolerance
     [environment]  contact_stiffness, contact_height, contact_height_variation, contact_damping
     [noise]        position_std, velocity_std, force_std (added to the measurements), seeded
+    [sensors]      encoders, velocity estimator, force sensor (lic.sensors; all off)
     [master]       algorithm ("gauss-seidel" or "jacobi")
 """
 from __future__ import annotations
@@ -29,6 +31,9 @@ from lic_controller.controller import check_derived_gains
 from lic_controller.reference import ReferenceTrajectory
 from scara_plant.parameters import EnvironmentParameters, ScaraParameters
 from scara_plant.parameters import ParameterError as PlantParameterError
+from sensor_models import SensorParameters
+
+from .sensors import DEFAULT_SENSORS, FMU_SEED_MAX, sensor_parameters
 
 PARAMETER_ERRORS = (ParameterError, PlantParameterError)
 
@@ -49,6 +54,8 @@ DEFAULT_SCENARIO: dict = {
         "learning": True,
         "torque_limit": [0.0, 0.0, 0.0],
         "divergence_bound": [0.0, 0.0, 0.0],
+        "q_cutoff": 0.0,
+        "q_order": 2,
     },
     "trajectory": {
         "z_start": 0.0, "z_depth": 0.045, "z_down_time": 1500.0 / 244.0,
@@ -66,6 +73,7 @@ DEFAULT_SCENARIO: dict = {
         "contact_height_variation": 0.002, "contact_damping": 0.0,
     },
     "noise": {"position_std": 0.0, "velocity_std": 0.0, "force_std": 0.0},
+    "sensors": DEFAULT_SENSORS,
     "master": {"algorithm": "gauss-seidel"},
 }
 
@@ -111,6 +119,8 @@ class Scenario:
     noise: dict
     master: str
     limits: SafetyLimits = None
+    sensors: SensorParameters = None
+    """What the controller measures of the plant (the ``[sensors]`` and ``[noise]`` sections)."""
 
     @property
     def name(self) -> str:
@@ -150,7 +160,9 @@ def scenario_from_dict(data: dict) -> Scenario:
         target = TargetImpedance(*(_joint_vector(f"controller.{k}", c[k])
                                    for k in ("inertia", "damping", "stiffness")))
         gains = LearningGains(*(_joint_vector(f"controller.{k}", c[k])
-                                for k in ("k1", "a", "alpha", "beta")), c["lead"])
+                                for k in ("k1", "a", "alpha", "beta")), c["lead"],
+                              q_cutoff=_joint_vector("controller.q_cutoff", c["q_cutoff"]),
+                              q_order=c["q_order"])
         grid = TrialGrid(t["step_size"], t["samples"])
         limits = SafetyLimits(_joint_vector("controller.torque_limit", c["torque_limit"]),
                               _joint_vector("controller.divergence_bound", c["divergence_bound"]))
@@ -165,15 +177,20 @@ def scenario_from_dict(data: dict) -> Scenario:
     env = EnvironmentParameters(e["contact_stiffness"], e["contact_height"], e["contact_damping"])
     variation = _number("environment.contact_height_variation", e["contact_height_variation"], 0.0, 1.0)
     noise = {k: _number(f"noise.{k}", v, 0.0, 1e3) for k, v in data["noise"].items()}
+    sensors = sensor_parameters(data["sensors"], noise, grid.step_size)
+    seed = require_int("trial.seed", t["seed"], 0, 2**63 - 1)
+    if sensors.active and seed > FMU_SEED_MAX:
+        raise ParameterError("trial.seed", seed, f"an integer in [0, {FMU_SEED_MAX}] when a sensor "
+                                                 f"model or [noise] is on (the plant FMU's "
+                                                 f"sensor_seed is a 32-bit FMI Integer)")
     algorithm = data["master"]["algorithm"]
     if algorithm not in MASTER_ALGORITHMS:
         raise ParameterError("master.algorithm", algorithm, " or ".join(MASTER_ALGORITHMS))
     return Scenario(data=data, target=target, gains=gains, grid=grid, trajectory=trajectory,
                     robot=robot, environment=env,
                     trials=require_int("trial.trials", t["trials"], 1, 1_000_000),
-                    seed=require_int("trial.seed", t["seed"], 0, 2**63 - 1),
-                    learning=c["learning"], contact_height_variation=variation, noise=noise,
-                    master=algorithm, limits=limits)
+                    seed=seed, learning=c["learning"], contact_height_variation=variation,
+                    noise=noise, master=algorithm, limits=limits, sensors=sensors)
 
 
 def _joint_vector(name, value):

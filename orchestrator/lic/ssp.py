@@ -4,8 +4,9 @@ The ``.ssp`` file is a zip with
 
 * ``SystemStructure.ssd``: one system with the two FMUs as components (``controller``,
   ``plant``), their connectors (inputs, outputs and parameters, with units) and the
-  connections of :mod:`lic.master` (plant ``X, Xdot, F`` -> controller, controller ``T`` ->
-  plant), the units, and a default experiment of one trial;
+  connections of :mod:`lic.master` (the plant's measured outputs ``X_meas, Xdot_meas,
+  F_meas`` -> the controller's ``X, Xdot, F``, controller ``T`` -> plant), the units, and a
+  default experiment of one trial;
 * ``resources/LearningImpedanceController.fmu`` and ``resources/ScaraPlant.fmu``;
 * ``resources/controller.ssv`` and ``resources/plant.ssv``: the scenario's parameter set
   (System Structure Parameter Values), one file per component, both named after the scenario,
@@ -13,6 +14,8 @@ The ``.ssp`` file is a zip with
   applies both with one name. The plant's ``environment.contact_height`` in it is that of the
   first trial; the heights of all trials are listed in the SSD's annotation
   ``org.lic.trials`` (an engine sets ``plant.environment.contact_height`` before each trial).
+  The plant's ``sensor_trial`` is -1 in it: the plant FMU numbers the trials of an instance
+  itself, so an engine that resets it between trials gets every trial's own sensor draws.
 
 The XML uses the prefixes ``ssd:``, ``ssc:``, ``ssv:`` of the standard's examples (ecos
 matches element names with these prefixes literally).
@@ -53,10 +56,12 @@ def _vec(name: str) -> list[str]:
 def connections() -> list[tuple[str, str, str, str]]:
     """The connections ``(start element, start connector, end element, end connector)``.
 
-    The same as :class:`lic.master.CoSimulation`: plant ``X, Xdot, F`` -> controller,
-    controller ``T`` -> plant.
+    The same as :class:`lic.master.CoSimulation`: the plant's ``X_meas, Xdot_meas, F_meas``
+    (what its sensors measure; the true outputs with the sensor models off) -> the
+    controller's ``X, Xdot, F``, controller ``T`` -> plant.
     """
-    out = [(PLANT, v, CONTROLLER, v) for name in ("X", "Xdot", "F") for v in _vec(name)]
+    out = [(PLANT, m, CONTROLLER, v) for name in ("X", "Xdot", "F")
+           for m, v in zip(_vec(f"{name}_meas"), _vec(name))]
     out += [(CONTROLLER, v, PLANT, v) for v in _vec("T")]
     return out
 

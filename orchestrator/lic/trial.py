@@ -1,4 +1,4 @@
-"""What one trial records, and the measurement noise both masters add the same way."""
+"""What one trial records: the plant's true signals, what its sensors measured, the controller's."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -9,10 +9,18 @@ SIGNALS = ("X", "Xdot", "Xddot", "F", "T", "m", "z")
 """Recorded signals, each of shape ``(N, 3)``: plant outputs at ``t_j`` (``Ẍ`` is the
 acceleration reached at ``t_j``), controller outputs of sample ``j``."""
 
+MEASURED_SIGNALS = ("X_meas", "Xdot_meas", "F_meas")
+"""``X, Ẋ, F`` as the sensors measured them at ``t_j`` (the controller's inputs), each
+``(N, 3)``; the true signals themselves when no sensor model is on."""
+
 
 @dataclass
 class TrialRecord:
-    """Time series of one trial on the sample grid ``t_j = j h``, ``j = 0 .. N-1``."""
+    """Time series of one trial on the sample grid ``t_j = j h``, ``j = 0 .. N-1``.
+
+    ``X_meas, Xdot_meas, F_meas`` (:data:`MEASURED_SIGNALS`) are what the controller got:
+    the same arrays as ``X, Xdot, F`` unless :meth:`set_measured` gave others.
+    """
 
     trial: int
     time: np.ndarray
@@ -27,6 +35,13 @@ class TrialRecord:
     wall_time_s: float = 0.0
     completed: bool = True
     extra: dict = field(default_factory=dict)
+    X_meas: np.ndarray | None = None
+    Xdot_meas: np.ndarray | None = None
+    F_meas: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.X_meas is None:
+            self.X_meas, self.Xdot_meas, self.F_meas = self.X, self.Xdot, self.F
 
     @classmethod
     def empty(cls, trial: int, samples: int, step_size: float, contact_height: float):
@@ -34,40 +49,37 @@ class TrialRecord:
         return cls(trial, np.arange(samples) * step_size, z(), z(), z(), z(), z(), z(), z(),
                    float(contact_height))
 
+    @property
+    def sensed(self) -> bool:
+        """Whether the measured signals are other arrays than the true ones (a sensor model was on)."""
+        return self.X_meas is not self.X
+
+    def set_measured(self, x, x_dot, force) -> None:
+        """The signals as the sensors measured them, each ``(N, 3)``."""
+        self.X_meas, self.Xdot_meas, self.F_meas = x, x_dot, force
+
     def signals(self) -> dict:
         return {name: getattr(self, name) for name in SIGNALS}
 
 
 class MeasurementNoise:
-    """Seeded Gaussian noise on ``X, Ẋ, F`` as the controller measures them.
+    """The ``[noise]`` section alone, sample by sample: :class:`sensor_models.SensorModel`
+    with only ``position_std, velocity_std, force_std``.
 
-    Parameters
-    ----------
-    noise : dict
-        ``position_std`` [m, rad], ``velocity_std`` [m/s, rad/s], ``force_std`` [N].
-    seed : int
-        Scenario seed; the trial index is mixed in so every trial has its own draw.
-    trial : int
-        Trial index.
-    samples : int
-        Samples per trial.
+    The masters no longer use it (the plant FMU's sensor models and the in-process engine's
+    :class:`~sensor_models.SensorModel` measure); it stays for code written against it, such
+    as a benchmark's baseline master of an earlier revision.
     """
 
-    def __init__(self, noise: dict, seed: int, trial: int, samples: int):
-        stds = (noise.get("position_std", 0.0), noise.get("velocity_std", 0.0),
-                noise.get("force_std", 0.0))
-        self.active = any(s > 0.0 for s in stds)
-        if self.active:
-            rng = np.random.default_rng([seed, trial, 7919])
-            draw = rng.standard_normal((3, samples, 3))
-            self.position = draw[0] * stds[0]
-            self.velocity = draw[1] * stds[1]
-            self.force = draw[2] * stds[2]
-            self.force[:, 1:] = 0.0  # the force sensor measures f1 only (34)
+    def __init__(self, noise: dict, seed: int, trial: int, samples: int,
+                 step_size: float = 1.0 / 244.0):
+        from sensor_models import SensorModel, SensorParameters
+
+        self.model = SensorModel(SensorParameters.from_noise(noise), step_size, seed, trial, samples)
+        self.active = self.model.active
 
     def apply(self, j: int, x, x_dot, force):
         if not self.active:
             return x, x_dot, force
-        return ([x[i] + self.position[j, i] for i in range(3)],
-                [x_dot[i] + self.velocity[j, i] for i in range(3)],
-                [force[i] + self.force[j, i] for i in range(3)])
+        self.model.sample = j          # the noise alone keeps no state between samples
+        return self.model.measure(j, x, x_dot, force)

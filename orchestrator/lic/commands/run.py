@@ -29,6 +29,9 @@ def register(sub):
                         "default: OUT/memory.json)")
     p.add_argument("--fresh", action="store_true",
                    help="start from m_0 = 0: move the memory file aside to FILE.<date>-<time>.bak")
+    p.add_argument("--force", action="store_true",
+                   help="go on from a memory file learned with other gains or another Q-filter "
+                        "(a warning) instead of refusing it")
     p.add_argument("--resume", metavar="DIR",
                    help="go on with the run in DIR (killed or stopped) from its last committed trial")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -88,8 +91,19 @@ def run(args) -> int:
     result = run_scenario(scenario, engine=args.engine, build_dir=args.build_dir, out_dir=out,
                           progress=not args.no_progress, keep_records=False,
                           memory_file=memory_file, on_trial=on_trial, fresh=args.fresh,
-                          overwrite=False)
+                          overwrite=False, force=args.force)
     return report(result, memory_file)
+
+
+def impedance_errors_line(m: dict) -> str:
+    """The three impedance errors of a trial (lic.metrics): the true one (36) that the table
+    shows, the one over the hold and the one from the measured signals."""
+    def joints(key):
+        return "/".join(f"{v:.4g}" for v in m[key]) if key in m else "-"
+    return (f"trial {m['trial']}, RMS impedance error z1/θ2/θ3 [N, N m]: true (36) "
+            f"{joints('rms_impedance_error')} (the table's rms w); over the hold "
+            f"{joints('rms_impedance_error_over_hold')}; as the controller measured it "
+            f"{joints('rms_impedance_error_measured')}")
 
 
 def report(result, memory_file: str = "") -> int:
@@ -99,6 +113,8 @@ def report(result, memory_file: str = "") -> int:
         ratio = w[-1] / w[0]
         print(f"RMS impedance error, last / first trial: z1 {ratio[0]:.3g}, θ2 {ratio[1]:.3g}, "
               f"θ3 {ratio[2]:.3g}; {result.wall_time_s:.1f} s")
+    if result.metrics:
+        print(impedance_errors_line(result.metrics[-1]))
     print(f"results: {result.out_dir}")
     if result.failure is not None:
         f = result.failure

@@ -34,6 +34,13 @@ KEY_UNITS = {
     "environment.contact_height_variation": "m", "environment.contact_damping": "N s/m",
     "noise.position_std": ("m", "rad"), "noise.velocity_std": ("m/s", "rad/s"),
     "noise.force_std": "N",
+    "robot.tolerance": ("m", "rad"),
+    "controller.q_cutoff": "Hz", "controller.q_order": "-",
+    "sensors.position_resolution": ("m", "rad"), "sensors.encoder_pulses_per_revolution": "-",
+    "sensors.encoder_quadrature": "-", "sensors.encoder_gear_ratio": "-",
+    "sensors.velocity_cutoff": "Hz", "sensors.force_bias": ("N", "N m"),
+    "sensors.force_noise_std": ("N", "N m"), "sensors.force_cutoff": "Hz",
+    "sensors.force_measured": "",
 }
 """Units of the scenario keys (docs/scenario.md); a pair is (z1, θ2 and θ3); "" for none."""
 
