@@ -1,65 +1,98 @@
-"""Item 6 of issue 16 on the in-process cores: examples/paper-hardware.toml, 500 trials.
+"""Item 6: the acceptance runs of examples/paper-hardware.toml, checked, and their plot.
 
-    python research/acceptance.py [TRIALS]
+    lic sweep examples/paper-hardware-acceptance.toml --keep-runs --out FMU_DIR
+    lic sweep examples/paper-hardware-acceptance.toml --keep-runs --engine in-process --out IP_DIR
+    python research/acceptance.py FMU_DIR [IP_DIR] [--plot docs/img/paper-hardware-acceptance.png]
 
-Runs the paper-hardware sensors (research/hardware.py, the keys of the TOML) with the same
-seed (a) without learning, (b) with learning and q_cutoff = 0 (today's law), (c) with the
-default Q, and (d) like (c) without any sensor model (the repeating part the Q leaves), then
-checks the acceptance criteria: every joint's true RMS impedance error averaged over the
-last 50 trials <= 1.05 x (a)'s; z1's <= 50 % of trial 0's; each <= 1.1 x its mean over
-trials 50-100 (no drift); and the measured level against research/q_analysis.predicted_floor.
+Reads the three runs of the sweep (learning off, learning without Q, learning with the
+default Q; each run's summary.json through lic.results), checks the criteria of the issue
+on the run with Q -- every joint's true RMS impedance error averaged over the last 50
+trials at most 1.05 x the learning-off run's, z1's at most 50 % of trial 0's, each at most
+1.1 x its mean over trials 50-100, within 25 % of lic.analysis.predicted_floor -- shows
+what the run without Q did, says whether the in-process sweep has the same numbers, and
+draws the three curves in one figure.
 """
-import sys
-import time
+import argparse
+import json
+from pathlib import Path
 
 import numpy as np
 
-from driver import Setup, SensorParameters, rms_table, run, save
-from hardware import DEFAULT_Q, GEAR_RATIO, hardware_sensors
-from lic_controller.qfilter import QFilter
-from q_analysis import predicted_floor
+from common import fmt, hardware_scenario
+from lic.analysis import predicted_floor
+from lic.results import read_summary
 
-trials = int(sys.argv[1]) if len(sys.argv) > 1 else 500
-sens = hardware_sensors(gear_ratio=GEAR_RATIO)
-cut, order = DEFAULT_Q
-runs = {"learning off": Setup(sensors=sens, learning=False),
-        "Q off": Setup(sensors=sens),
-        "Q on": Setup(sensors=sens).with_gains(q_cutoff=cut, q_order=order),
-        "Q on, exact sensors": Setup(sensors=SensorParameters()).with_gains(q_cutoff=cut, q_order=order)}
-table = {}
-for name, setup in runs.items():
-    t0 = time.perf_counter()
-    res, _ = run(setup, trials)
-    stopped = None if res.failure is None else f"trial {res.failure[0]}: {res.failure[1][:100]}"
-    w = rms_table(res) if res else np.zeros((0, 3))
-    table[name] = w
-    if res:
-        save(f"acceptance-{name.replace(' ', '_').replace(',', '')}-{trials}", res,
-             {"trials": trials, "stopped": stopped, "q_cutoff": list(setup.gains.q_cutoff),
-              "q_order": setup.gains.q_order, "learning": setup.learning,
-              "sensors": setup.sensors.record()})
-    print(f"{name}: {len(res)} trials{' (stopped: ' + stopped + ')' if stopped else ''}, "
-          f"{time.perf_counter() - t0:.0f} s", flush=True)
-    if len(w):
-        print(f"   trial 0 {np.round(w[0], 3).tolist()}  trials 50-100 {np.round(w[50:100].mean(0), 3).tolist()}  "
-              f"last 50 {np.round(w[-50:].mean(0), 3).tolist()}", flush=True)
+JOINTS = ("z1", "θ2", "θ3")
 
-off, on = table["learning off"], table["Q on"]
-last_off, last_on = off[-50:].mean(0), on[-50:].mean(0)
-print("criterion 1, last 50 (Q on / learning off):", np.round(last_on / last_off, 4).tolist(),
-      "<= 1.05:", bool(np.all(last_on <= 1.05 * last_off)))
-print("criterion 2, z1 last 50 / trial 0:", round(last_on[0] / on[0, 0], 4), "<= 0.5:",
-      bool(last_on[0] <= 0.5 * on[0, 0]))
-mid = on[50:100].mean(0)
-print("criterion 3, last 50 / trials 50-100:", np.round(last_on / mid, 4).tolist(), "<= 1.1:",
-      bool(np.all(last_on <= 1.1 * mid)))
-setup = runs["Q on"]
-pf = predicted_floor(setup, sens, QFilter(setup.gains.q_cutoff, setup.gains.q_order, setup.grid.step_size))
-rep = table["Q on, exact sensors"][-50:].mean(0)
-noise_part = np.sqrt(np.maximum(last_on ** 2 - rep ** 2, 0.0))
-print("predicted_floor (noise part, learning with Q):", np.round(pf["learning"], 3).tolist(),
-      " without learning:", np.round(pf["feedback"], 3).tolist())
-print("measured last 50:", np.round(last_on, 3).tolist(), " its noise part sqrt(total² - exact-sensor run²):",
-      np.round(noise_part, 3).tolist())
-print("measured / predicted: total", np.round(last_on / np.array(pf["learning"]), 3).tolist(),
-      " noise part", np.round(noise_part / np.array(pf["learning"]), 3).tolist())
+
+def runs(sweep_dir):
+    """``{"learning off" | "Q off" | "Q on": summary}`` of a sweep folder's kept runs."""
+    out = {}
+    for folder in sorted((Path(sweep_dir) / "runs").iterdir()):
+        s = read_summary(folder)
+        c = s["scenario"]["controller"]
+        q = c["q_cutoff"] if isinstance(c["q_cutoff"], list) else [c["q_cutoff"]] * 3
+        name = "learning off" if not c["learning"] else ("Q off" if not any(q) else "Q on")
+        out[name] = s
+    return out
+
+
+def table(summary, key="rms_impedance_error"):
+    return np.array([t[key] for t in summary["trials"]])
+
+
+parser = argparse.ArgumentParser()
+parser.add_argument("fmu_dir")
+parser.add_argument("in_process_dir", nargs="?")
+parser.add_argument("--plot")
+args = parser.parse_args()
+fmu = runs(args.fmu_dir)
+w = {name: table(s) for name, s in fmu.items()}
+for name, s in fmu.items():
+    t = w[name]
+    stop = f", stopped at trial {s['failure']['trial']}" if s.get("failure") else ""
+    print(f"{name}: {len(t)} trials ({s.get('status')}{stop}); trial 0 {fmt(t[0])}; "
+          f"last 50 {fmt(t[-50:].mean(0))}; last trial over the hold "
+          f"{fmt(table(s, 'rms_impedance_error_over_hold')[-1])}, as measured "
+          f"{fmt(table(s, 'rms_impedance_error_measured')[-1])}")
+on, off = w["Q on"], w["learning off"]
+last_on, last_off, mid = on[-50:].mean(0), off[-50:].mean(0), on[50:100].mean(0)
+pf = np.array(predicted_floor(hardware_scenario())["learning"])
+checks = [("last 50 (Q on / learning off) <= 1.05", last_on / last_off, np.all(last_on <= 1.05 * last_off)),
+          ("z1 last 50 / trial 0 <= 0.5", last_on[:1] / on[0, :1], last_on[0] <= 0.5 * on[0, 0]),
+          ("last 50 / trials 50-100 <= 1.1", last_on / mid, np.all(last_on <= 1.1 * mid)),
+          ("measured / predicted_floor in [0.75, 1.25]", last_on / pf,
+           np.all(np.abs(last_on / pf - 1.0) <= 0.25))]
+for text, value, ok in checks:
+    print(f"{text}: {fmt(value, 4)} -> {'met' if ok else 'NOT met'}")
+print(f"predicted_floor {fmt(pf)}; measured (last 50) {fmt(last_on)}")
+if args.in_process_dir:
+    ip = runs(args.in_process_dir)
+    same = {n: json.dumps(fmu[n]["trials"] and [{k: v for k, v in t.items() if k != "wall_time_s"}
+                                                for t in fmu[n]["trials"]])
+            == json.dumps([{k: v for k, v in t.items() if k != "wall_time_s"} for t in ip[n]["trials"]])
+            for n in fmu}
+    print("in-process sweep: every trial's measures equal the FMU sweep's:", same)
+if args.plot:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8), sharex=True)
+    unit = ("N", "N m", "N m")
+    for i, ax in enumerate(axes):
+        for name, style in (("learning off", "k-"), ("Q off", "r-"), ("Q on", "b-")):
+            t = w[name]
+            ax.semilogy(np.arange(len(t)), t[:, i], style, lw=1.0,
+                        label=f"{name}" + (f" (stopped at trial {len(t)})" if len(t) < len(on) else ""))
+        ax.axhline(pf[i], color="b", ls=":", lw=1.0, label="predicted_floor (Q on)")
+        ax.set_title(f"{JOINTS[i]}")
+        ax.set_xlabel("trial")
+        ax.set_ylabel(f"true RMS impedance error (36) [{unit[i]}]")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle("examples/paper-hardware.toml through the FMUs: learning off, learning without "
+                 "Q (the paper's (14)), learning with the default Q")
+    fig.tight_layout()
+    fig.savefig(args.plot, dpi=100)
+    print("plot:", args.plot)

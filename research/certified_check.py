@@ -4,18 +4,17 @@
 
 For the z axis in contact with each K_s (default 3.4e4, 3.45e4, 3.5e4 N/m, the issue's
 cases) and for the default modes: ||G|| by lic's power iteration (a lower bound), by a
-dense SVD (exact), and the certified upper bound of research/certified.py; the verdict
-each gives.
+dense SVD (exact), and the certified upper bound that ``lic analyze`` decides with
+(lic.analysis.toeplitz_norm_bound); the verdict each gives.
 """
 import sys
 import time
 
 import numpy as np
 
-from lic.analysis import (LiftedLearning, Mode, closed_loop, joint_linearization, markov_parameters)
+from lic.analysis import (LiftedLearning, Mode, closed_loop, joint_linearization, markov_parameters,
+                          toeplitz_norm_bound)
 from lic.scenario import default_scenario
-
-from certified import toeplitz_norm_bound
 
 args = [a for a in sys.argv[1:] if a != "--no-svd"]
 with_svd = "--no-svd" not in sys.argv[1:]

@@ -1,33 +1,33 @@
-"""Item (b): what the Q-filter does to the noise floor and to learning.
+"""Q-filter cut-offs and orders on a noisy scenario (item 2), in-process.
 
-    python research/q_sweep.py SENSORS TRIALS CUTOFF:ORDER ...
+    python research/q_sweep.py noise TRIALS Z,T:ORDER ...     # the [noise] section
+    python research/q_sweep.py hardware TRIALS Z,T:ORDER ...  # examples/paper-hardware.toml
+    python research/q_sweep.py hardware-gear1 TRIALS ...      # its θ encoders joint-side
 
-SENSORS is ``noise`` (the issue's [noise] section) or ``hardware`` (examples/paper-hardware.toml's
-sensors, see hardware.py). For each CUTOFF:ORDER (Hz, Butterworth order of one pass; the same
-cut-off on every joint, or ``z,t`` for z1 and both θ) it runs the default scenario with that
-Q and prints trial 0, the mean of trials 50-100 and of the last 50 trials; the per-trial
-numbers go to research/results/<sensors>-q<cut>-o<order>-<trials>.json.
+``Z,T:ORDER``: q_cutoff of z1 and of θ2, θ3 [Hz] and q_order (``off`` for no Q-filter);
+``learning-off`` for a run without learning. Prints trial 0, the mean of trials 50-100 and
+of the last 50 (true RMS impedance error (36), z1/θ2/θ3).
 """
 import sys
 
-import numpy as np
+from common import fmt, hardware_scenario, noise_scenario, run, save
 
-from driver import Setup, noise_sensors, rms_table, run, save
-
-sensors_name, trials = sys.argv[1], int(sys.argv[2])
-if sensors_name == "noise":
-    sensors = noise_sensors()
-else:
-    from hardware import hardware_sensors
-    sensors = hardware_sensors()
-for spec in sys.argv[3:]:
-    cut, order = spec.split(":")
-    cuts = [float(c) for c in cut.split(",")]
-    q = cuts * 3 if len(cuts) == 1 else [cuts[0], cuts[1], cuts[1]]
-    setup = Setup(sensors=sensors).with_gains(q_cutoff=q, q_order=int(order))
-    res, _ = run(setup, trials)
-    name = f"{sensors_name}-q{cut}-o{order}-{trials}"
-    save(name, res, {"trials": trials, "q_cutoff": q, "q_order": int(order), "sensors": sensors.record()})
-    w = rms_table(res)
-    print(f"{name}: trial0 {np.round(w[0], 3).tolist()} 50-100 {np.round(w[50:100].mean(0), 3).tolist()} "
-          f"last50 {np.round(w[-50:].mean(0), 3).tolist()}", flush=True)
+base = {"noise": noise_scenario, "hardware": hardware_scenario,
+        "hardware-gear1": lambda: hardware_scenario(sensors={"encoder_gear_ratio": 1.0})}[sys.argv[1]]()
+trials = int(sys.argv[2])
+for case in sys.argv[3:]:
+    if case == "learning-off":
+        scenario = base.with_overrides({"controller": {"learning": False}})
+    elif case == "off":
+        scenario = base.with_overrides({"controller": {"q_cutoff": 0.0}})
+    else:
+        cuts, order = case.split(":")
+        z, t = (float(v) for v in cuts.split(","))
+        scenario = base.with_overrides({"controller": {"q_cutoff": [z, t, t], "q_order": int(order)}})
+    out = run(scenario, trials)
+    save(f"q_sweep-{sys.argv[1]}-{case.replace(':', '_').replace(',', '_')}-{trials}", out,
+         {"trials": trials, "case": case})
+    w = out["rms_w"]
+    stopped = "" if out["failure"] is None else f" (stopped at trial {out['failure']['trial']})"
+    print(f"{case}: trial 0 {fmt(w[0])}  50-100 {fmt(w[50:100].mean(0)) if len(w) > 100 else '-'}  "
+          f"last 50 {fmt(w[-50:].mean(0))}{stopped}", flush=True)

@@ -161,6 +161,7 @@ class LearningRun:
         self.writer = self.bar = self.profile = None
         self.records, self.metrics = [], []
         self.failure = None
+        self.warnings: list[str] = []
         self.start = time.perf_counter()
 
     @property
@@ -192,6 +193,7 @@ class LearningRun:
                 f"memory file {o.memory_file!r} was learned with other gains than this run's "
                 f"({'; '.join(differ)}); give another memory file, start fresh (--fresh), or "
                 f"go on from it anyway (--force)")
+        self.warnings = [f"going on from a memory learned with other gains: {d}" for d in differ]
         if o.out_dir is not None:
             from .results import ResultsWriter
             self.writer = ResultsWriter(o.out_dir, scenario, o.engine, memory_file=o.memory_file,
@@ -252,6 +254,7 @@ class LearningRun:
                                   committed.feedforward.copy(), self.options.engine,
                                   time.perf_counter() - self.start, failure=self.failure)
         result.extra["committed_trials"] = committed.trials
+        result.extra["warnings"] = list(self.warnings)
         if self.writer is not None:
             if self.failure is not None:
                 self.writer.abort(self.failure["trial"], self.failure["reason"],

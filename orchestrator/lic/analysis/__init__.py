@@ -29,6 +29,14 @@ time-varying lifted model along the reference (:func:`time_varying_model`,
 of the contact along the trial; its :meth:`~TimeVaryingLearning.predict` gives the next
 trial's ``z``.
 
+With the scenario's sensors and Q-filter (:mod:`~lic.analysis.noise`): each joint group's
+loop with the sensor chain in it (:func:`sampled_loop`), the learning map with Q
+``sup_ω σ_max(Q(I + e^{jωhλ}ΛP))`` (:func:`monotonic_bound_q`), the converged error with Q
+on the lifted model (:func:`converged_error`), the stationary covariance that measurement
+noise drives into ``m_k`` and the floor of the true impedance error it and the other
+non-repeating parts leave (:func:`predicted_floor`), and a suggested cut-off. "monotonic" is
+decided from a certified upper bound of ``||G||`` (:func:`toeplitz_norm_bound`).
+
 All functions return data (python-control systems, arrays, dicts); :func:`analyze` assembles
 the whole report, :func:`format_table` and :func:`plot_loop_gain` present it.
 
@@ -44,20 +52,28 @@ Modules, in the order a check uses them
   and ``||G^k||``;
 * :mod:`~lic.analysis.verdict` -- check 5's verdict and suggestions;
 * :mod:`~lic.analysis.convergence` -- check 5 per loop (SISO, coupled, time-varying);
+* :mod:`~lic.analysis.noise` -- learning with the Q-filter and the sensors: the noise floor,
+  the predicted floor, the suggested cut-off;
 * :mod:`~lic.analysis.report` -- :func:`analyze`, the table, the JSON copy, the plot.
 """
 from .convergence import coupled_learning, learning_convergence, time_varying_learning
-from .frequency import feedback_stability, loop_gain_response, loop_gain_response_mimo
+from .frequency import (feedback_stability, frequency_grid, learning_map, loop_gain_response,
+                        loop_gain_response_mimo, monotonic_bound_q)
 from .impedance import (BOUND_NAMES, estimate_bounds, impedance_error_map, sufficient_condition,
                         target_impedance)
-from .lifted import (LiftedLearning, LiftedLearningMIMO, TimeVaryingLearning, markov_blocks,
-                     markov_parameters, time_varying_model)
+from .lifted import (LiftedLearning, LiftedLearningMIMO, LiftedTrial, TimeVaryingLearning,
+                     converged_error, markov_blocks, markov_parameters, time_varying_model,
+                     toeplitz_norm_bound)
 from .linearize import (CONTACT_JOINT, COUPLED_JOINTS, GROUPS, JOINTS, Mode, analysis_modes,
-                        coupled_linearization, joint_linearization, linearization_time,
-                        plant_jacobian, reference_torque, time_varying_linearization)
+                        contact_height_sensitivity, coupled_linearization, joint_linearization,
+                        linearization_time, mode_at, plant_jacobian, reference_torque,
+                        time_varying_linearization)
+from .noise import (bias_error, contact_variation_response, disturbance_floor, learning_with_q,
+                    noise_floor, noise_variances, predicted_floor, suggest_q_cutoff)
 from .passivity import compensator_passivity
 from .report import analyze, analyze_joint, format_table, plot_loop_gain, strip_responses
-from .systems import closed_loop, compensator_system, coupled_closed_loop, plant_system
+from .systems import (SampledLoop, closed_loop, compensator_system, coupled_closed_loop,
+                      plant_system, sampled_loop)
 from .verdict import VERDICTS
 
 __all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_system",
@@ -69,4 +85,8 @@ __all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_sys
            "GROUPS", "reference_torque", "plant_jacobian", "coupled_linearization",
            "coupled_closed_loop", "markov_blocks", "LiftedLearningMIMO", "loop_gain_response_mimo",
            "coupled_learning", "time_varying_linearization", "TimeVaryingLearning",
-           "time_varying_model", "time_varying_learning", "CONTACT_JOINT", "linearization_time"]
+           "time_varying_model", "time_varying_learning", "CONTACT_JOINT", "linearization_time",
+           "frequency_grid", "learning_map", "monotonic_bound_q", "LiftedTrial", "converged_error",
+           "toeplitz_norm_bound", "contact_height_sensitivity", "mode_at", "bias_error",
+           "contact_variation_response", "disturbance_floor", "learning_with_q", "noise_floor",
+           "noise_variances", "predicted_floor", "suggest_q_cutoff", "SampledLoop", "sampled_loop"]

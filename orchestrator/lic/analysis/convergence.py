@@ -15,7 +15,7 @@ import numpy as np
 from ..scenario import Scenario
 from .frequency import loop_gain_response, loop_gain_response_mimo
 from .lifted import (LiftedLearning, LiftedLearningMIMO, markov_blocks, markov_parameters,
-                     time_varying_model)
+                     time_varying_model, toeplitz_norm_bound)
 from .linearize import COUPLED_JOINTS, GROUPS, JOINTS, Mode, coupled_linearization
 from .systems import coupled_closed_loop
 from .verdict import VERDICTS, decide_verdict, suggest_changes
@@ -40,8 +40,11 @@ def learning_convergence(scenario: Scenario, joint: int, loops: dict, trials: in
     -------
     dict
         ``spectral_radius``, ``spectral_radius_without_lead`` (the literal update, lead 0),
-        ``lifted_norm``, ``monotonic_bound``, ``peak_frequency_hz``, ``transient_growth``
-        (``max_k ||G^k||``), ``transient_peak_trial``, ``power_norms`` (list), ``verdict``,
+        ``lifted_norm`` (power iteration: a lower bound), ``lifted_norm_bound`` (a certified
+        upper bound, :func:`~lic.analysis.lifted.toeplitz_norm_bound`) and
+        ``lifted_norm_method``, ``monotonic_bound``, ``peak_frequency_hz``,
+        ``transient_growth`` (``max_k ||G^k||``), ``transient_peak_trial``, ``power_norms``
+        (list), ``verdict`` ("monotonic" only when the upper bound is below 1),
         ``suggestion``.
     """
     gains = scenario.gains
@@ -51,12 +54,15 @@ def learning_convergence(scenario: Scenario, joint: int, loops: dict, trials: in
     lifted = LiftedLearning(markov, lg, gains.lead, loops["delay"])
     literal = LiftedLearning(markov, lg, 0, loops["delay"])
     rho = lifted.spectral_radius()
-    norms = lifted.power_norms(max(1, int(trials)), stop_below_one=True)
+    bound = toeplitz_norm_bound(markov, lg, gains.lead, loops["delay"])
+    # ||G^k|| <= ||G||^k < 1 when the bound is below 1: then only ||G|| is computed
+    norms = lifted.power_norms(max(1, int(trials)), stop_below_one=bound["bound"] < 1.0)
     freq = freq or loop_gain_response(loops, lg, gains.lead, scenario.grid.step_size)
     peak = int(np.argmax(norms))
-    verdict = decide_verdict(rho, norms[0])
+    verdict = decide_verdict(rho, bound["bound"])
     out = {"spectral_radius": rho, "spectral_radius_without_lead": literal.spectral_radius(),
-           "lifted_norm": float(norms[0]), "monotonic_bound": freq["bound"],
+           "lifted_norm": float(norms[0]), "lifted_norm_bound": bound["bound"],
+           "lifted_norm_method": bound["method"], "monotonic_bound": freq["bound"],
            "peak_frequency_hz": freq["peak_frequency_hz"],
            "transient_growth": float(max(1.0, norms[peak])),
            "transient_peak_trial": int(peak + 1) if norms[peak] > 1.0 else 0,
@@ -82,25 +88,36 @@ def coupled_learning(scenario: Scenario, mode: Mode, joints=COUPLED_JOINTS, tria
     poles = loops["learning"].poles()
     radius = float(np.max(np.abs(poles))) if poles.size else 0.0
     lg = scenario.gains.learning_gain[list(joints)]
-    lifted = LiftedLearningMIMO(markov_blocks(loops["learning"], scenario.grid.samples), lg,
-                                scenario.gains.lead, loops["delay"])
+    blocks = markov_blocks(loops["learning"], scenario.grid.samples)
+    lifted = LiftedLearningMIMO(blocks, lg, scenario.gains.lead, loops["delay"])
     freq = loop_gain_response_mimo(loops, lg, scenario.gains.lead, scenario.grid.step_size)
-    return _learning_entry(scenario, lifted, trials, radius, freq, joints)
+    bound = toeplitz_norm_bound(blocks, lg, scenario.gains.lead, loops["delay"])
+    return _learning_entry(scenario, lifted, trials, radius, freq, joints, bound=bound)
 
 
-def _learning_entry(scenario, lifted, trials, radius, freq, joints, tol=1e-5, max_iter=60):
+_POWER_ONLY = {"bound": None, "method": "power iteration (a lower bound of ||G||: the verdict "
+                                        "'monotonic' is not certified for a time-varying map)"}
+
+
+def _learning_entry(scenario, lifted, trials, radius, freq, joints, tol=1e-5, max_iter=60,
+                    bound=None):
     rho = lifted.spectral_radius()
-    norms = lifted.power_norms(max(1, int(trials)), tol, max_iter, stop_below_one=True)
+    bound = _POWER_ONLY if bound is None else bound
+    certified = bound["bound"] is not None and bound["bound"] < 1.0
+    norms = lifted.power_norms(max(1, int(trials)), tol, max_iter,
+                               stop_below_one=certified or bound["bound"] is None)
     peak = int(np.argmax(norms))
+    decided_by = norms[0] if bound["bound"] is None else bound["bound"]
     out = {"joints": [JOINTS[i] for i in joints], "spectral_radius": rho,
-           "lifted_norm": float(norms[0]),
+           "lifted_norm": float(norms[0]), "lifted_norm_bound": bound["bound"],
+           "lifted_norm_method": bound["method"],
            "monotonic_bound": None if freq is None else freq["bound"],
            "peak_frequency_hz": None if freq is None else freq["peak_frequency_hz"],
            "transient_growth": float(max(1.0, norms[peak])),
            "transient_peak_trial": int(peak + 1) if norms[peak] > 1.0 else 0,
            "power_norms": [float(v) for v in norms], "trials_analyzed": int(trials),
            "closed_loop_stable": bool(radius < 1.0), "pole_radius": radius,
-           "verdict": decide_verdict(rho, norms[0]) if radius < 1.0 else VERDICTS[2]}
+           "verdict": decide_verdict(rho, decided_by) if radius < 1.0 else VERDICTS[2]}
     out["suggestion"] = ""
     if out["verdict"] != VERDICTS[0]:
         if radius >= 1.0:

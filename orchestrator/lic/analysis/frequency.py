@@ -100,3 +100,67 @@ def loop_gain_response_mimo(loops: dict, learning_gain, lead: int, step_size: fl
     i = int(np.argmax(mag))
     return {"omega": omega, "frequency_hz": omega / (2 * math.pi), "magnitude": mag,
             "bound": float(mag[i]), "peak_frequency_hz": float(omega[i] / (2 * math.pi))}
+
+
+# -- learning with the Q-filter, on the loop with the sensor chain ------------------------
+def frequency_grid(step_size: float, points: int = 2048) -> np.ndarray:
+    """``points`` frequencies uniform in ``(0, π/h)`` [rad/s], the midpoints of equal bands
+    (their mean is the band average ``(1/π) ∫_0^π … dθ``)."""
+    return (np.arange(points) + 0.5) * (math.pi / step_size) / points
+
+
+def q_response(q_filter, joints, omega) -> np.ndarray:
+    """``Q(e^{jωh})`` of the joints (1 where there is no Q-filter), shape (F, p), real."""
+    if q_filter is None:
+        return np.ones((np.size(omega), len(joints)))
+    return q_filter.response(np.asarray(omega))[:, list(joints)]
+
+
+def learning_map(loop, learning_gain, lead: int, q_filter, omega):
+    """``A(ω) = Q (I + e^{jωhλ} Λ P)`` and ``E(ω) = Q e^{jωhλ} Λ``, each (F, p, p).
+
+    The update ``m_{k+1} = Q(m_k + Λ z_k[· + λ])`` of (14) with the Q-filter is, per
+    frequency in the long-trial limit, ``m_{k+1} = A m_k + E (z_k - P m_k)``: ``A`` is the
+    trial-to-trial map of the feedforward, ``E`` what a non-repeating part of ``z`` adds.
+
+    Parameters
+    ----------
+    loop : SampledLoop
+        From :func:`~lic.analysis.systems.sampled_loop` (``P`` is its ``z``/``m`` block).
+    learning_gain : array_like, shape (3,)
+        ``βk1`` of every joint (``Λ`` is that of the loop's joints).
+    lead : int
+        ``λ`` [samples].
+    q_filter : QFilter or None
+        The controller core's Q-filter (:class:`lic_controller.qfilter.QFilter`).
+    omega : ndarray
+        Frequencies [rad/s].
+    """
+    idx = list(loop.joints)
+    lam = np.asarray(learning_gain, dtype=float)[idx]
+    P = loop.response(omega, "z", "m")
+    q = q_response(q_filter, idx, omega)
+    shift = np.exp(1j * np.asarray(omega) * loop.step_size * lead)[:, None, None]
+    E = q[:, :, None] * shift * np.diag(lam)[None]
+    return q[:, :, None] * (np.eye(loop.p)[None] + shift * lam[None, :, None] * P), E
+
+
+def monotonic_bound_q(loop, learning_gain, lead: int, q_filter, omega=None) -> dict:
+    """``sup_ω σ_max(Q(ω)(I + e^{jωhλ} Λ P(ω)))``: below 1, learning with Q contracts at
+    every frequency (for one joint ``sup |Q (1 - e^{jωhλ} L G)|``, ``G = -P``).
+
+    The maximum over :func:`frequency_grid` (2048 frequencies to Nyquist): the long-trial
+    condition. Over one finite trial the zero-phase Q has a gain above 1 at the trial's
+    edges (its edge handling), so this is not a bound of a finite trial's lifted map.
+
+    Returns
+    -------
+    dict
+        ``bound``, ``peak_frequency_hz``, ``omega``, ``magnitude`` (per frequency).
+    """
+    omega = frequency_grid(loop.step_size) if omega is None else np.asarray(omega)
+    amap, _ = learning_map(loop, learning_gain, lead, q_filter, omega)
+    mag = np.linalg.svd(amap, compute_uv=False)[:, 0]
+    i = int(np.argmax(mag))
+    return {"bound": float(mag[i]), "peak_frequency_hz": float(omega[i] / (2 * math.pi)),
+            "omega": omega, "magnitude": mag}

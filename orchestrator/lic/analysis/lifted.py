@@ -429,3 +429,141 @@ def time_varying_model(scenario: Scenario, mode: Mode, coulomb: str = "ignore",
                        stride: int = 1) -> TimeVaryingLearning:
     """:class:`TimeVaryingLearning` of ``scenario`` in ``mode`` (see :func:`time_varying_linearization`)."""
     return TimeVaryingLearning(scenario, time_varying_linearization(scenario, mode, coulomb, stride))
+
+
+# -- a certified upper bound of ||G|| (time-invariant loops) ------------------------------
+def toeplitz_norm_bound(markov, learning_gain, lead: int, delay: int,
+                        tolerance: float | None = None, max_points: int = 1 << 24) -> dict:
+    """An upper bound of ``||G||₂`` of the lifted map of a time-invariant loop.
+
+    With Markov blocks ``H_k`` of ``P`` (``H_k = 0`` for ``k < delay``), ``Λ`` and the lead
+    ``λ``, ``G = I + P Λ S`` on ``z[delay:]`` is ``G[r, c] = δ_rc I + H_{r - c + λ} Λ``, plus,
+    when ``λ > delay``, the clamp of the last samples of ``S`` onto the trial's last sample
+    (:func:`lic_controller.learning.lead_indices`: a matrix ``E`` in the last block column).
+    Without ``E``, ``G`` is the ``(N - delay)``-section of the block Toeplitz operator with
+    the trigonometric polynomial symbol ``a(θ) = I + Σ_n H_{n+λ} Λ e^{jnθ}``; a finite section
+    is a compression of multiplication by ``a``, so ``||G||₂ <= max_θ σ_max(a(θ))`` (Böttcher
+    & Silbermann, *Introduction to Large Truncated Toeplitz Matrices*, 1999, ch. 1). ``a`` is
+    evaluated exactly on ``M`` points by an FFT; between them ``σ_max(a)`` moves by at most
+    ``K |Δθ|`` with ``K = Σ |n| ||H_{n+λ} Λ||₂``, so
+
+        ||G||₂ <= max_i σ_max(a(θ_i)) + K π / M + ||E||₂.
+
+    ``M`` is a power of two (2**16 .. ``max_points``) with ``K π / M`` below ``tolerance``
+    (default: a tenth of the distance of the coarse maximum to 1, so that the verdict
+    "bound < 1" costs little away from 1).
+
+    Parameters
+    ----------
+    markov : ndarray, shape (N,) or (N, p, p)
+        Markov parameters (blocks) of ``P`` (``m`` [N, N m] to ``z``).
+    learning_gain : float or array_like, shape (p,)
+        ``βk1``.
+    lead, delay : int
+
+    Returns
+    -------
+    dict
+        ``bound`` (the upper bound), ``grid_max`` (``max_i σ_max(a(θ_i))``, a lower bound of
+        the symbol's sup), ``grid_term``, ``clamp_term``, ``points``, ``method`` (a sentence).
+    """
+    h = np.asarray(markov, dtype=float)
+    h = h[:, None, None] if h.ndim == 1 else h
+    n, p, _ = h.shape
+    if lead < delay:
+        return {"bound": math.inf, "grid_max": math.inf, "grid_term": 0.0, "clamp_term": 0.0,
+                "points": 0, "method": f"lead {lead} < delay {delay}: G has unit eigenvalues"}
+    lam = np.broadcast_to(np.asarray(learning_gain, dtype=float).reshape(-1), (p,))
+    size = n - delay
+    ms = np.arange(-(size - 1), size)          # the coefficients the section uses
+    ks = ms + lead
+    coef = np.zeros((ms.size, p, p))
+    valid = (ks >= delay) & (ks < n)
+    coef[valid] = h[ks[valid]] * lam[None, None, :]
+    coef[ms == 0] += np.eye(p)
+    norms = np.linalg.norm(coef, ord=2, axis=(1, 2)) if p > 1 else np.abs(coef[:, 0, 0])
+    lipschitz = float(np.sum(np.abs(ms) * np.where(ms == 0, 0.0, norms)))
+
+    def evaluate(points):
+        placed = np.zeros((points, p, p), dtype=complex)
+        np.add.at(placed, ms % points, coef)
+        values = np.fft.ifft(placed, axis=0) * points        # a(2π i / M)
+        sig = np.linalg.svd(values, compute_uv=False)[:, 0] if p > 1 else np.abs(values[:, 0, 0])
+        return float(np.max(sig))
+
+    points = 1 << max(16, int(math.ceil(math.log2(2 * ms.size))))
+    grid_max = evaluate(points)
+    tol = tolerance if tolerance is not None else max(1e-9, 0.1 * abs(1.0 - grid_max))
+    want = 1 << int(math.ceil(math.log2(max(lipschitz * math.pi / tol, 1.0))))
+    if want > points:
+        points = min(want, max_points)
+        grid_max = evaluate(points)
+    grid_term = lipschitz * math.pi / points
+    clamp = 0.0
+    if lead > delay:      # S also maps m[N-1-λ .. N-1] onto z[N-1]: the Toeplitz part has one
+        col = np.zeros((size, p, p))
+        for r in range(delay, n):
+            for i in range(n - lead, n):
+                k = r - i
+                if delay <= k < n:
+                    col[r - delay] += h[k] * lam[None, :]
+        clamp = float(np.linalg.norm(col.reshape(size * p, p), 2))
+    bound = grid_max + grid_term + clamp
+    return {"bound": bound, "grid_max": grid_max, "grid_term": grid_term, "clamp_term": clamp,
+            "points": points,
+            "method": (f"upper bound: sup of the Toeplitz symbol on {points} points (FFT) "
+                       f"+ Lipschitz term {grid_term:.2g}"
+                       + (f" + lead clamp {clamp:.2g}" if clamp else ""))}
+
+
+# -- the repeating part with the Q-filter: the lifted update over one trial ---------------
+class LiftedTrial:
+    """``z = P m + d``, ``w = W m + d_w`` over one trial from the Markov blocks of a
+    :class:`~lic.analysis.systems.SampledLoop` (products by FFT)."""
+
+    def __init__(self, loop, samples: int):
+        self.samples, self.p = samples, loop.p
+        self.nfft = 1 << int(math.ceil(math.log2(2 * samples)))
+        self.pf = np.fft.rfft(loop.markov(samples, "z", "m"), self.nfft, axis=0)
+        self.wf = np.fft.rfft(loop.markov(samples, "w", "m"), self.nfft, axis=0)
+
+    def _apply(self, spec, u):
+        out = np.einsum("frc,fc->fr", spec, np.fft.rfft(u, self.nfft, axis=0))
+        return np.fft.irfft(out, self.nfft, axis=0)[:self.samples]
+
+    def z(self, m):
+        """``P m`` for ``m`` of shape (N, p)."""
+        return self._apply(self.pf, m)
+
+    def w(self, m):
+        """``W m``."""
+        return self._apply(self.wf, m)
+
+
+def converged_error(lifted: LiftedTrial, d, learning_gain, lead: int, q_filter=None,
+                    trials: int = 400, tol: float = 1e-10) -> dict:
+    """The ``z`` learning leaves: ``m_{k+1} = Q(m_k + Λ (P m_k + d)[· + λ])`` iterated on
+    the linear lifted model until it settles (the core's Q-filter, edges included).
+
+    ``d``: ``z`` of trial 0 (``m = 0``), shape (N, p), the repeating disturbance. In the
+    long-trial limit ``z_∞ = (I - Q(I - LG))⁻¹(I - Q) d`` (SISO form, ``G = -P``): without Q
+    it is 0 where learning converges.
+
+    Returns
+    -------
+    dict
+        ``z`` (N, p), ``rms_z`` (p,), ``m``, ``trials`` (iterations taken).
+    """
+    idx = lead_indices(lifted.samples, lead)
+    lam = np.asarray(learning_gain, dtype=float)
+    m = np.zeros_like(np.asarray(d, dtype=float))
+    for k in range(trials):
+        new = m + lam * (lifted.z(m) + d)[idx]
+        if q_filter is not None:
+            new = q_filter.apply(new)
+        change = float(np.max(np.abs(new - m)))
+        m = new
+        if change < tol * (1.0 + float(np.max(np.abs(m)))):
+            break
+    z = lifted.z(m) + d
+    return {"z": z, "rms_z": np.sqrt(np.mean(z ** 2, axis=0)), "m": m, "trials": k + 1}

@@ -293,3 +293,38 @@ def _batched_expm(mats: np.ndarray) -> np.ndarray:
     for _ in range(squarings):
         out = out @ out
     return out
+
+
+def mode_at(scenario: Scenario, t: float) -> Mode:
+    """The mode of the reference at ``t``: in contact (the scenario's ``K_s``) while
+    ``X_d,1(t)`` is below the plane's nominal height ``X_s``, else free motion."""
+    ks = scenario.environment.contact_stiffness
+    xd, _, _ = scenario.trajectory.at(float(t))
+    touching = ks > 0.0 and xd[0] < scenario.environment.contact_height
+    return Mode("contact", ks) if touching else Mode("free", 0.0)
+
+
+def contact_height_sensitivity(scenario: Scenario, mode: Mode, joints, at_time: float | None = None,
+                               coulomb: str = "ignore") -> dict:
+    """How a change of the plane's height ``X_s`` moves the plant core at the linearisation
+    point of :func:`coupled_linearization` (central differences).
+
+    Returns
+    -------
+    dict
+        ``acceleration``: ``∂q̈/∂X_s`` of ``joints`` [1/s²], shape (p,); ``force``:
+        ``∂F_1/∂X_s`` of the measured contact force [N/m] (``K_s`` in contact, 0 in free motion).
+    """
+    t = linearization_time(scenario, at_time)
+    robot = analysis_robot(scenario, coulomb)
+    xd, xd_dot, xd_ddot = scenario.trajectory.at(t)
+    env = mode_environment(scenario, mode, xd[0])
+    tau = list(reference_torque(robot, env, xd, xd_dot, xd_ddot))
+    d = 1e-7
+    out = []
+    for sign in (1.0, -1.0):
+        shifted = replace(env, contact_height=env.contact_height + sign * d)
+        out.append(accelerations(robot, shifted, list(xd), list(xd_dot), tau))
+    (ahi, fhi), (alo, flo) = out
+    acc = (np.array(ahi) - np.array(alo)) / (2 * d)
+    return {"acceleration": acc[list(joints)], "force": float((fhi - flo) / (2 * d))}

@@ -1,8 +1,10 @@
 """The whole analysis of a scenario and its presentation: JSON document, table, plot.
 
 :func:`analyze` runs checks 1-6 for every joint and mode (:func:`analyze_joint`), the
-coupled θ2-θ3 loop and, on request, the time-varying model, and returns one JSON-ready
-document (``lic analyze --json``); :func:`format_table` is the human table,
+coupled θ2-θ3 loop and, on request, the time-varying model, then the analysis with the
+scenario's Q-filter and sensors (:func:`lic.analysis.noise.learning_with_q`: the
+``monotonic_bound_q``, the ``predicted_floor``, a suggested cut-off), and returns one
+JSON-ready document (``lic analyze --json``); :func:`format_table` is the human table,
 :func:`plot_loop_gain` the plot of ``|1 + βk1 e^{jωhL} P|`` against frequency, and
 :func:`strip_responses` drops the frequency-response arrays kept for that plot.
 """
@@ -19,6 +21,7 @@ from .impedance import (estimate_bounds, impedance_error_map, sufficient_conditi
                         target_impedance)
 from .linearize import (CONTACT_JOINT, COUPLED_JOINTS, JOINTS, Mode, analysis_modes,
                         coupled_linearization, joint_linearization, linearization_time)
+from .noise import learning_with_q
 from .passivity import compensator_passivity
 from .systems import closed_loop
 from .verdict import VERDICTS
@@ -75,7 +78,8 @@ def check_at_time(scenario: Scenario, at_time: float | None, name: str = "at_tim
 
 def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float | None = None,
             coulomb: str = "ignore", bounds: dict | None = None,
-            with_response: bool = False, time_varying: bool = False, stride: int = 1) -> dict:
+            with_response: bool = False, time_varying: bool = False, stride: int = 1,
+            with_q: bool = True) -> dict:
     """All checks for every joint and mode of ``scenario``.
 
     Parameters
@@ -98,14 +102,21 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
         seconds per mode for the paper's 3600 samples).
     stride : int
         With ``time_varying``: linearise every ``stride``-th sample (>= 1).
+    with_q : bool
+        Also the analysis with the scenario's Q-filter and sensors (a second or two).
 
     Returns
     -------
     dict
         A JSON-ready document (unless ``with_response``): ``scenario``, ``settings``,
-        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`), ``coupled`` -> mode
-        -> the θ2-θ3 loop (:func:`coupled_learning`), ``time_varying`` -> mode -> group ->
-        entry (only with ``time_varying``), and ``sufficient_condition`` -> joint -> mode.
+        ``joints`` -> joint -> mode -> entry (see :func:`analyze_joint`; its ``verdict`` is
+        that of the paper's update (14) with exact sensors, "monotonic" from a certified
+        upper bound of ``||G||``), ``coupled`` -> mode -> the θ2-θ3 loop
+        (:func:`coupled_learning`), ``time_varying`` -> mode -> group -> entry (only with
+        ``time_varying``), ``sufficient_condition`` -> joint -> mode, and
+        ``learning_with_q`` (with ``with_q``: ``q_cutoff_hz``, ``monotonic_bound_q``,
+        ``predicted_floor``, ``suggested_q_cutoff_hz``, see
+        :func:`lic.analysis.noise.learning_with_q`).
 
     Raises
     ------
@@ -150,6 +161,8 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
            "joints": joints, "coupled": coupled, "sufficient_condition": suff}
     if report_tv is not None:
         out["time_varying"] = report_tv
+    if with_q:
+        out["learning_with_q"] = learning_with_q(scenario, coulomb)
     return out
 
 
@@ -172,7 +185,8 @@ def format_table(report: dict) -> str:
     Joints are named as :data:`SHOWN` says."""
     w = 6
     head = (f"{'joint':<{w}} {'mode':<19} {'CL':<3} {'PM°':>6} {'ζ(28)':>6} {'ρ(G)':>8} "
-            f"{'||G||':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} {'l1,l2,l3 ≥0':<12} verdict")
+            f"{'||G||':>7} {'||G||≤':>7} {'sup|g|':>7} {'f_pk Hz':>8} {'max||G^k||':>10} "
+            f"{'l1,l2,l3 ≥0':<12} verdict")
     rows = [head, "-" * len(head)]
 
     def num(v, fmt):
@@ -187,7 +201,8 @@ def format_table(report: dict) -> str:
                 f"{SHOWN.get(joint, joint):<{w}} {mode:<19} {'ok' if e['closed_loop_stable'] else 'NO':<3} "
                 f"{num(pm, '.0f'):>6} "
                 f"{e['target_impedance']['damping_ratio']:>6.2f} {e['spectral_radius']:>8.5f} "
-                f"{e['lifted_norm']:>7.4f} {e['monotonic_bound']:>7.4f} "
+                f"{e['lifted_norm']:>7.4f} {num(e.get('lifted_norm_bound'), '.4f'):>7} "
+                f"{e['monotonic_bound']:>7.4f} "
                 f"{e['peak_frequency_hz']:>8.3g} {growth:>10.3g} "
                 f"{'yes' if sc['satisfied'] else 'no':<12} {e['verdict']}")
             if e.get("suggestion"):
@@ -201,6 +216,7 @@ def format_table(report: dict) -> str:
         rows.append(
             f"{SHOWN.get(group, group):<{w}} {mode:<19} {'-' if stable is None else ('ok' if stable else 'NO'):<3} "
             f"{'-':>6} {'-':>6} {e['spectral_radius']:>8.5f} {e['lifted_norm']:>7.4f} "
+            f"{num(e.get('lifted_norm_bound'), '.4f'):>7} "
             f"{num(e['monotonic_bound'], '.4f'):>7} {num(e['peak_frequency_hz'], '.3g'):>8} "
             f"{e['transient_growth']:>10.3g} {'-':<12} {e['verdict']}")
         if e.get("suggestion"):
@@ -211,7 +227,45 @@ def format_table(report: dict) -> str:
                 f"{s['coulomb_friction']}d, linearised at t = {s['linearized_at_s']:.3g} s"
                 + (f"; LTV: along the reference, every {s['stride']} sample(s)"
                    if s.get("time_varying") else ""))
+    rows.append("verdicts: the paper's update (14) with exact sensors; ||G|| by power iteration "
+                "(a lower bound), ||G||≤ a certified upper bound (the Toeplitz symbol's sup on "
+                "an FFT grid + its Lipschitz term) that decides 'monotonic'"
+                + ("; LTV rows: power iteration only, not certified" if s.get("time_varying")
+                   else ""))
+    if "learning_with_q" in report:
+        rows += format_q_block(report["learning_with_q"])
     return "\n".join(rows)
+
+
+def format_q_block(q: dict) -> list:
+    """The table's lines for the analysis with the Q-filter and the sensors."""
+    def vec(v, fmt=".3g"):
+        return "/".join("-" if x is None else ("inf" if x == float("inf") else format(x, fmt))
+                        for x in v)
+
+    cut = "off" if not any(q["q_cutoff_hz"]) else f"{vec(q['q_cutoff_hz'])} Hz, order {q['q_order']}"
+    rows = ["", f"with the scenario's Q-filter ({cut}) and sensors "
+                f"({'on' if _sensors_on(q['sensors']) else 'off'}), long-trial, frozen-time:"]
+    for group, b in q["monotonic_bound_q"].items():
+        rows.append(f"  {SHOWN.get(group, group):<6} monotonic_bound_q = sup σ(Q(I + e^(jωhλ)ΛP)) = "
+                    f"{b['bound']:.4f} at {b['peak_frequency_hz']:.3g} Hz, t = {b['at_time_s']:.3g} s: "
+                    + ("learning contracts" if b["contracts"] else "learning does NOT contract"))
+    f = q["predicted_floor"]
+    rows.append(f"  predicted_floor (true RMS impedance error z1/θ2/θ3 learning leaves) "
+                f"{vec(f['learning'], '.4g')} [N, N m]; learning off, noise and bias only "
+                f"{vec(f['feedback'], '.4g')}")
+    rows.append(f"    parts: noise {vec(f['noise'], '.4g')}, force-sensor bias "
+                f"{vec(f['force_bias'], '.4g')}, contact-height variation "
+                f"{vec(f['contact_variation'], '.4g')}")
+    rows.append(f"  suggested q_cutoff {vec(q['suggested_q_cutoff_hz'])} Hz: "
+                + "; ".join(f"{SHOWN.get(g, g)}: {r}" for g, r in q["suggestion"].items()))
+    return rows
+
+
+def _sensors_on(record: dict) -> bool:
+    from sensor_models import SensorParameters
+    return SensorParameters(**{k: (tuple(v) if isinstance(v, list) else v)
+                               for k, v in record.items()}).active
 
 
 def plot_loop_gain(report: dict, path: str) -> str:

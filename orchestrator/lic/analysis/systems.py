@@ -6,9 +6,15 @@
 * :func:`closed_loop` -- one joint's loop with the law (13)/(22): the learning map ``P``
   from the feedforward ``m`` to ``z`` and the loop transfer ``L`` (Gauss-Seidel, or the
   Jacobi master's one-sample exchange delay);
-* :func:`coupled_closed_loop` -- the same for the coupled θ2-θ3 loop (MIMO).
+* :func:`coupled_closed_loop` -- the same for the coupled θ2-θ3 loop (MIMO);
+* :func:`sampled_loop` -- a joint group's loop with the scenario's sensor chain in it (the
+  velocity estimator, the force sensor's low-pass) and the measurement noises and a change
+  of the plane's height as inputs, as a numpy state space (:class:`SampledLoop`), for the
+  analysis with the Q-filter and noise (:mod:`~lic.analysis.noise`).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -152,3 +158,174 @@ def coupled_closed_loop(scenario: Scenario, lin: dict) -> dict:
                                outlist=[f"z_{s}" for s in names], inputs=[f"m_{s}" for s in names],
                                outputs=[f"z_{s}" for s in names], name="P", check_unused=False)
     return {"learning": learning, "delay": 2 if jacobi else 1, "joints": tuple(idx)}
+
+
+# -- the loop with the sensor chain (numpy state space) -----------------------------------
+NOISES = ("n_x", "n_v", "n_s", "n_f")
+"""The measurement noises entering :class:`SampledLoop`: position (with the encoder's
+quantisation), velocity, the force sensor's own noise (before its low-pass) and the force's."""
+
+
+@dataclass
+class SampledLoop:
+    """``s[j+1] = A s[j] + B u[j]``, ``y[j] = C s[j] + D u[j]``: a joint group's sampled loop.
+
+    Inputs (blocks of :attr:`p` entries unless said): ``m`` (the feedforward (14) [N, N m]),
+    the noises of :data:`NOISES`, and ``x_s`` (1 entry: a change of the plane's height
+    ``X_s`` [m]); outputs ``z`` (15) and ``w``, the true impedance error (36) at the samples
+    (with the plant's acceleration at ``t_j`` under the torque of sample ``j``).
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    D: np.ndarray
+    p: int
+    step_size: float
+    delay: int
+    joints: tuple = ()
+
+    _INPUTS = ("m",) + NOISES + ("x_s",)
+
+    def block(self, kind: str, name: str) -> slice:
+        """The rows (``kind = "out"``: ``z``, ``w``) or columns (``"in"``) of a signal."""
+        if kind == "out":
+            i = ("z", "w").index(name)
+            return slice(i * self.p, (i + 1) * self.p)
+        i = self._INPUTS.index(name)
+        return slice(i * self.p, i * self.p + (1 if name == "x_s" else self.p))
+
+    def response(self, omega, outputs: str, inputs: str) -> np.ndarray:
+        """Transfer-matrix block ``outputs`` / ``inputs`` at ``e^{jωh}``, shape (F, p, ·)."""
+        return self.resolvent(omega)[:, self.block("out", outputs), self.block("in", inputs)]
+
+    def resolvent(self, omega) -> np.ndarray:
+        """``C (e^{jωh} I - A)⁻¹ B + D`` for every input and output, (F, 2p, inputs); cached."""
+        cached = self.__dict__.get("_cache")
+        if cached is not None and (omega is cached[0] or np.array_equal(omega, cached[0])):
+            return cached[1]
+        omega = np.asarray(omega, dtype=float)
+        key = omega
+        if True:
+            zs = np.exp(1j * omega * self.step_size)
+            n = self.A.shape[0]
+            lhs = zs[:, None, None] * np.eye(n)[None] - self.A[None]
+            h = self.C[None] @ np.linalg.solve(lhs, np.broadcast_to(self.B, (zs.size,) + self.B.shape))
+            self._cache = cached = (key, h + self.D[None])
+        return cached[1]
+
+    def markov(self, samples: int, outputs: str, inputs: str) -> np.ndarray:
+        """Unit-pulse response blocks ``[D, CB, CAB, ...]``, shape (samples, p, ·)."""
+        bi, bo = self.block("in", inputs), self.block("out", outputs)
+        x = self.B[:, bi].copy()
+        out = np.empty((samples, self.p, x.shape[1]))
+        out[0] = self.D[bo, bi]
+        for k in range(1, samples):
+            out[k] = self.C[bo] @ x
+            x = self.A @ x
+        return out
+
+
+def sampled_loop(scenario: Scenario, lin: dict, sensors=None, contact_height: dict | None = None
+                 ) -> SampledLoop:
+    """The loop of ``lin["joints"]`` as the FMUs run it, with the sensor chain of ``sensors``.
+
+    Per sample: the sensors measure ``X̃ = X + n_x``, the velocity ``Ṽ`` (the true one, or the
+    low-passed backward difference of ``X̃``, :mod:`sensor_models`) ``+ n_v`` and, on the
+    force sensor's channels, ``F̃ = LP_f(F + n_s) + n_f``; the controller forms ``e = -X̃,
+    ė = -Ṽ`` (deviations from the reference), ``z = a e + ė + y`` (15), ``T = k1 z + m`` (13),
+    ``y ← Φ y + Γ (L_p e + L_v ė + L_r F̃)`` (16); the plant holds ``T`` over the sample (the
+    Jacobi master: one sample later); ``w = -M_m δẍ(t_j) - C_m δv - K_m δx + δF`` (36).
+
+    Parameters
+    ----------
+    scenario : Scenario
+    lin : dict
+        From :func:`~lic.analysis.linearize.coupled_linearization` (any joint group).
+    sensors : SensorParameters, optional
+        Default: the scenario's.
+    contact_height : dict, optional
+        From :func:`~lic.analysis.linearize.contact_height_sensitivity`: how a change of
+        ``X_s`` moves the plant's acceleration and the force (the input ``x_s``).
+    """
+    from sensor_models.lowpass import lowpass_coefficient
+
+    from .linearize import CONTACT_JOINT, _batched_expm
+
+    sensors = scenario.sensors if sensors is None else sensors
+    idx = list(lin["joints"])
+    p = len(idx)
+    h = scenario.grid.step_size
+    g, tgt = scenario.gains, scenario.target
+    lp, lv, lr = (v[idx] for v in compensator_gains(tgt, g))
+    phi, gam = (np.asarray(v)[idx] for v in compensator_discretization(g.alpha, h))
+    a, k1 = g.a[idx], g.k1[idx]
+    mm, cm, km = tgt.inertia[idx], tgt.damping[idx], tgt.stiffness[idx]
+    jacobi = scenario.master == "jacobi"
+    aug = np.zeros((1, 3 * p + 1, 3 * p + 1))
+    aug[0, :2 * p, :2 * p] = lin["A"]
+    aug[0, :2 * p, 2 * p:3 * p] = lin["B"]
+    xs_acc = np.zeros(p) if contact_height is None else np.asarray(contact_height["acceleration"])
+    aug[0, p:2 * p, 3 * p] = xs_acc
+    disc = _batched_expm(aug * h)[0]
+    ad, bd, bs = disc[:2 * p, :2 * p], disc[:2 * p, 2 * p:3 * p], disc[:2 * p, 3 * p]
+    acc_state, acc_input = lin["A"][p:], lin["B"][p:]
+    fmat = np.zeros((p, 2 * p))
+    fs = np.zeros(p)
+    if CONTACT_JOINT in idx:
+        fmat[idx.index(CONTACT_JOINT)] = lin["force"]
+        if contact_height is not None:
+            fs[idx.index(CONTACT_JOINT)] = contact_height["force"]
+    diff = sensors.differentiate_position
+    cv = np.array([lowpass_coefficient(sensors.velocity_cutoff[i], h) for i in idx])
+    measured = np.array([sensors.force_measured[i] for i in idx], dtype=float)
+    cf = np.array([lowpass_coefficient(sensors.force_cutoff[i], h) if measured[k] else 1.0
+                   for k, i in enumerate(idx)])
+    filt_force = bool(np.any(cf < 1.0))
+    sl, n = {}, 0         # state: x, v, y, [x_prev, v_f], [f], [T_prev]
+    for name, on in (("x", True), ("v", True), ("y", True), ("xp", diff), ("vf", diff),
+                     ("f", filt_force), ("Tp", jacobi)):
+        if on:
+            sl[name], n = slice(n, n + p), n + p
+    nu = 5 * p + 1
+
+    def step(s, u):
+        x, v, y = s[sl["x"]], s[sl["v"]], s[sl["y"]]
+        m, nx, nv, ns, nf = (u[i * p:(i + 1) * p] for i in range(5))
+        xs = u[5 * p]
+        force = fmat @ np.concatenate([x, v]) + fs * xs
+        xm = x + nx
+        nxt = np.zeros(n)
+        if diff:
+            vf = s[sl["vf"]] + cv * ((xm - s[sl["xp"]]) / h - s[sl["vf"]])
+            nxt[sl["xp"]], nxt[sl["vf"]] = xm, vf
+            vm = vf + nv
+        else:
+            vm = v + nv
+        sensed = force + ns * measured
+        if filt_force:
+            f = s[sl["f"]] + cf * (sensed - s[sl["f"]])
+            nxt[sl["f"]] = f
+        else:
+            f = sensed
+        fm = f + nf * measured
+        e, ed = -xm, -vm
+        z = a * e + ed + y
+        T = k1 * z + m
+        nxt[sl["y"]] = phi * y + gam * (lp * e + lv * ed + lr * fm)
+        held = s[sl["Tp"]] if jacobi else T
+        state = np.concatenate([x, v])
+        plant = ad @ state + bd @ held + bs * xs
+        nxt[sl["x"]], nxt[sl["v"]] = plant[:p], plant[p:]
+        if jacobi:
+            nxt[sl["Tp"]] = T
+        acc = acc_state @ state + acc_input @ held + xs_acc * xs
+        return nxt, np.concatenate([z, -mm * acc - cm * v - km * x + force])
+
+    A, C = np.zeros((n, n)), np.zeros((2 * p, n))
+    B, D = np.zeros((n, nu)), np.zeros((2 * p, nu))
+    for i in range(n):          # the loop is linear: its matrices from unit states and inputs
+        A[:, i], C[:, i] = step(np.eye(n)[i], np.zeros(nu))
+    for i in range(nu):
+        B[:, i], D[:, i] = step(np.zeros(n), np.eye(nu)[i])
+    return SampledLoop(A, B, C, D, p, h, 2 if jacobi else 1, tuple(idx))

@@ -1,8 +1,9 @@
 """The verdict of check 5 and what to change when learning is not monotonic.
 
-:func:`decide_verdict` reads ``ρ(G)`` and ``||G||`` of a lifted map (:mod:`~lic.analysis.lifted`):
-``ρ(G) >= 1`` does not converge, ``||G|| < 1`` is monotonic, otherwise it converges after a
-transient. :func:`suggest_changes` proposes a smaller ``β``, a larger ``k1``, the lead the
+:func:`decide_verdict` reads ``ρ(G)`` and an upper bound of ``||G||`` of a lifted map
+(:func:`~lic.analysis.lifted.toeplitz_norm_bound`; power iteration approaches the norm from
+below and would call a map with ``||G||`` just above 1 monotonic): ``ρ(G) >= 1`` does not
+converge, a bound ``< 1`` is monotonic, otherwise it converges after a transient. :func:`suggest_changes` proposes a smaller ``β``, a larger ``k1``, the lead the
 master needs, or a Q-filter cut-off below the first frequency where ``|g(ω)|`` reaches 1.
 """
 from __future__ import annotations
@@ -20,7 +21,8 @@ _UNIT_TOL = 1e-9
 
 
 def decide_verdict(rho: float, norm: float) -> str:
-    """The verdict (:data:`VERDICTS`) of a lifted map with ``ρ(G) = rho``, ``||G|| = norm``."""
+    """The verdict (:data:`VERDICTS`) of a lifted map with ``ρ(G) = rho`` and ``||G|| <= norm``
+    (an upper bound: "monotonic" is then certified)."""
     if rho >= 1.0 - _UNIT_TOL:
         return VERDICTS[2]
     if norm < 1.0:

@@ -108,6 +108,8 @@ def impedance_errors_line(m: dict) -> str:
 
 def report(result, memory_file: str = "") -> int:
     """Print the end of a run; 0 if every trial ran, 1 if a trial was stopped."""
+    for warning in result.extra.get("warnings", ()):
+        print(f"lic run: warning: {warning}", file=sys.stderr)
     w = result.rms_impedance_error()
     if len(w) >= 2:
         ratio = w[-1] / w[0]
