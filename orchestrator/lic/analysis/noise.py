@@ -45,7 +45,7 @@ from .systems import NOISES, sampled_loop
 DEFAULT_INSTANTS = 36
 """Instants of the frozen-time models, spread over the trial."""
 
-Q_CANDIDATES_HZ = (0.5, 1.0, 2.0, 3.0, 5.0, 7.0, 10.0, 15.0, 20.0, 30.0, 50.0)
+Q_CANDIDATES_HZ = (0.5, 1.0, 2.0, 5.0, 10.0, 20.0, 50.0)
 """Cut-offs :func:`suggest_q_cutoff` tries (those below Nyquist), after no Q-filter."""
 
 FREQUENCIES = 1024
