@@ -684,12 +684,14 @@ def test_resume_replays_a_trial_whose_results_were_lost(fmus, tmp_path):
     s = default_scenario().with_overrides({"trial": {"samples": 300, "trials": 3},
                                            "noise": {"force_std": 0.2}})
     out, f = tmp_path / "o", str(tmp_path / "o" / "memory.json")
-    full = run_scenario(s, engine="in-process", out_dir=out, memory_file=f)
-    summary = read_summary(out)
+    full = run_scenario(s, engine="in-process", out_dir=out, memory_file=f, plots=False)
+    lines = (out / "trials.jsonl").read_text().splitlines(keepends=True)
+    (out / "trials.jsonl").write_text("".join(lines[:2]))       # trial 2's record lost
+    summary = json.loads((out / "summary.json").read_text())
     summary["trials"] = summary["trials"][:2]
     summary["status"] = "running"
     (out / "summary.json").write_text(json.dumps(summary))
-    resumed = resume_run(out)
+    resumed = resume_run(out, plots=False)
     assert resumed.extra["replayed"] == [2] and resumed.extra["resumed_at"] == 3
     with h5py.File(out / "trials.h5", "r") as h5:
         np.testing.assert_array_equal(h5["trial_002/X"][()], full.records[2].X)

@@ -15,8 +15,14 @@ is JSON (no pickle). Around it:
 * ``FILE.bak`` -- the previous version of the file, kept on every commit (a hard link to
   the old content, swapped in atomically, so ``FILE`` itself never goes missing);
 * ``FILE.lock`` -- an ``fcntl.flock`` lock held while a controller of this process uses the
-  file: a second process (or a second controller key in this process) is refused;
+  file: a second process (or a second controller key in this process) is refused; it is
+  removed when released (a killed process leaves it, harmless: the kernel dropped the lock);
 * ``FILE.<date>-<time>.bak`` -- where :meth:`MemoryStore.start_fresh` moves the old file.
+
+``FILE`` may be a symbolic link: the file it points to is read and replaced atomically (the
+link stays; ``.bak``, ``.lock`` and the temporary files are beside the target). A dangling
+link, a link loop, a directory, a FIFO, a device or a file over :data:`MAX_FILE_BYTES` is
+refused with :class:`MemoryFileError` before anything is read.
 
 A truncated, corrupted or mismatched file is refused with :class:`MemoryFileError` and
 never overwritten: the user restores the backup or starts fresh explicitly.
@@ -40,6 +46,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 import time
 
@@ -57,18 +64,105 @@ class MemoryFileError(RuntimeError):
 
 BACKUP_SUFFIX = ".bak"
 LOCK_SUFFIX = ".lock"
+MAX_FILE_BYTES = 1 << 30
+"""The largest memory file read [bytes] (1 GiB: a profile of 10,000,000 samples x 3 joints
+written as JSON is about 0.8 GB); a larger one is refused before it is read."""
+MAX_ABS_FEEDFORWARD = 1e12
+"""The largest ``|m_k[j]|`` a memory file may hold [N, N m]; beyond it the file is refused
+(no robot's feedforward comes near; such values only overflow the plant)."""
+KILL_AT = "LIC_TEST_KILL_AT"
+"""Environment variable used only by the tests: ``NAME`` or ``NAME@n`` ends the process
+(``os._exit``) at the ``n``-th time (default the first) it reaches the kill point ``NAME``."""
+KILL_TRACE = "LIC_TEST_KILL_TRACE"
+"""Environment variable used only by the tests: a file to which every kill point reached
+is appended, one name a line."""
+_KILL_COUNTS: dict = {}
+
+
+def kill_point(name: str) -> None:
+    """A named step of writing a file, where the tests can end the process (:data:`KILL_AT`).
+
+    Nothing happens unless one of the test variables is set.
+    """
+    at, trace = os.environ.get(KILL_AT), os.environ.get(KILL_TRACE)
+    if not at and not trace:
+        return
+    if trace:
+        with open(trace, "a", encoding="utf-8") as fh:
+            fh.write(name + "\n")
+    if at:
+        point, _, count = at.partition("@")
+        if point == name:
+            _KILL_COUNTS[name] = _KILL_COUNTS.get(name, 0) + 1
+            if _KILL_COUNTS[name] == (int(count) if count else 1):
+                os._exit(137)
+
+
+def _target(path: str) -> str:
+    """The file ``path`` names: the target of a symbolic link (followed), else ``path``."""
+    path = str(path)
+    return os.path.realpath(path) if os.path.islink(path) else path
 
 
 def backup_path(path: str) -> str:
-    """``FILE.bak``: the version of ``path`` before its last write."""
-    return str(path) + BACKUP_SUFFIX
+    """``FILE.bak``: the version of ``path`` before its last write (beside a link's target)."""
+    return _target(path) + BACKUP_SUFFIX
+
+
+def check_memory_path(path: str) -> str:
+    """The file a memory-file path names, checked before anything reads or writes it.
+
+    A symbolic link is followed; a dangling link, a link loop, and anything but a regular
+    file (a directory, a FIFO, a device) or a file over :data:`MAX_FILE_BYTES` raise
+    :class:`MemoryFileError`. A missing file is fine (learning starts from ``m_0 = 0``).
+
+    Returns
+    -------
+    str
+        The path of the file itself (the link's target for a link).
+    """
+    path = str(path)
+    if os.path.islink(path):
+        try:
+            real = os.path.realpath(path, strict=True)
+        except OSError as exc:
+            why = "a link loop" if exc.errno == errno.ELOOP else "its target does not exist"
+            raise MemoryFileError(
+                f"memory file {path!r} is a symbolic link to {os.readlink(path)!r} that cannot "
+                f"be followed ({why}); point it at a memory file or remove it") from None
+    else:
+        real = path
+    try:
+        info = os.stat(real)
+    except FileNotFoundError:
+        return real
+    except OSError as exc:
+        raise MemoryFileError(f"memory file {path!r}: cannot read ({exc.strerror})") from None
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a directory" if stat.S_ISDIR(info.st_mode) else "a FIFO" if stat.S_ISFIFO(info.st_mode)
+                else "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode)
+                else "a socket" if stat.S_ISSOCK(info.st_mode) else "not a regular file")
+        raise MemoryFileError(f"memory file {path!r} is {kind}, not a memory file; "
+                              f"give a regular file (or a new path) as the memory file")
+    if info.st_size > MAX_FILE_BYTES:
+        raise MemoryFileError(f"memory file {path!r} has {info.st_size} bytes, more than a memory "
+                              f"file may have ({MAX_FILE_BYTES}); it is not a memory file")
+    return real
 
 
 def recovery_hint(path: str) -> str:
-    """What the user can do about an unusable memory file (part of every refusal)."""
+    """What the user can do about an unusable memory file (part of every refusal).
+
+    Restoring ``FILE.bak`` is suggested only when that file reads as a valid profile.
+    """
     bak = backup_path(path)
-    restore = (f"the previous version is in {bak!r} (restore it: mv {bak!r} {str(path)!r}); or "
-               if os.path.exists(bak) else "")
+    restore = ""
+    if os.path.exists(bak):
+        try:
+            read_profile_file(bak, hint=False)
+            restore = f"the previous version is in {bak!r} (restore it: mv {bak!r} {str(path)!r}); or "
+        except MemoryFileError:
+            pass
     return (f"{restore}start fresh explicitly (lic run --fresh, or the FMU parameter "
             f"fresh_start = true), which moves {str(path)!r} aside; the file is left untouched")
 
@@ -177,20 +271,36 @@ def _checksum(body: dict) -> str:
 def read_profile_file(path: str, hint: bool = True) -> LearnedProfile:
     """Read and verify a memory file; raises :class:`MemoryFileError`.
 
-    With ``hint`` the error says how to recover (restore ``FILE.bak`` or start fresh).
+    The path is checked first (:func:`check_memory_path`: no FIFO, device, dangling link or
+    oversized file is opened). With ``hint`` the error says how to recover (restore
+    ``FILE.bak`` or start fresh).
     """
     try:
+        real = check_memory_path(path)
         try:
-            with open(path, "rb") as fh:
-                raw = fh.read()
+            fd = os.open(real, os.O_RDONLY | os.O_NONBLOCK)   # a FIFO swapped in never blocks
+            with os.fdopen(fd, "rb") as fh:
+                if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                    raise MemoryFileError(f"memory file {path!r} is not a regular file")
+                raw = fh.read(MAX_FILE_BYTES + 1)
         except OSError as exc:
             raise MemoryFileError(f"memory file {path!r}: cannot read ({exc.strerror})") from None
+        if len(raw) > MAX_FILE_BYTES:
+            raise MemoryFileError(f"memory file {path!r} has more than {MAX_FILE_BYTES} bytes")
         try:
             doc = json.loads(raw.decode("utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        except (ValueError, RecursionError) as exc:   # JSON, UTF-8, over-long integers
             raise MemoryFileError(f"memory file {path!r}: not valid JSON, truncated or corrupted "
                                   f"({type(exc).__name__}: {exc})") from None
-        return LearnedProfile.from_document(doc, source=f"memory file {path!r}")
+        try:
+            profile = LearnedProfile.from_document(doc, source=f"memory file {path!r}")
+        except (OverflowError, ValueError, TypeError) as exc:   # a number beyond float
+            raise MemoryFileError(f"memory file {path!r}: malformed content ({exc})") from None
+        if profile.feedforward.size and np.max(np.abs(profile.feedforward)) > MAX_ABS_FEEDFORWARD:
+            raise MemoryFileError(f"memory file {path!r}: feedforward values beyond "
+                                  f"+-{MAX_ABS_FEEDFORWARD:g} (N, N m); it was not learned on "
+                                  f"a robot")
+        return profile
     except MemoryFileError as exc:
         if hint:
             raise MemoryFileError(f"{exc}; {recovery_hint(path)}") from None
@@ -208,9 +318,15 @@ def _fsync_directory(directory: str) -> None:
         pass
 
 
+def _temporary_prefix(target: str) -> str:
+    """The name prefix of this memory file's temporary files (``.m.json.tmp-``): only its
+    own, so that the holder of its lock can remove those a killed process left."""
+    return f".{os.path.basename(target)}.tmp-"
+
+
 def _keep_backup(path: str, directory: str) -> None:
     """Make ``FILE.bak`` the current content of ``path`` (atomically; ``path`` stays)."""
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-bak-", dir=directory)
+    fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(path), suffix=".bak", dir=directory)
     os.close(fd)
     os.unlink(tmp)
     try:
@@ -220,7 +336,7 @@ def _keep_backup(path: str, directory: str) -> None:
             shutil.copyfile(path, tmp)       # a file system without hard links
             with open(tmp, "rb") as fh:
                 os.fsync(fh.fileno())
-        os.replace(tmp, backup_path(path))
+        os.replace(tmp, path + BACKUP_SUFFIX)
     except BaseException:
         if os.path.lexists(tmp):
             os.unlink(tmp)
@@ -231,24 +347,37 @@ def write_profile_file(path: str, profile: LearnedProfile, backup: bool = True) 
     """Write ``profile`` to ``path`` atomically: temporary file, flush, fsync, rename.
 
     With ``backup`` the previous content of ``path`` (if any) becomes ``path.bak`` first; at
-    every moment ``path`` holds either the old or the new complete document.
+    every moment ``path`` holds either the old or the new complete document. A symbolic
+    link is followed: its target is replaced, the link stays. A disk or permission error is
+    an ``OSError`` that names the file.
     """
-    path = os.path.abspath(path)
-    directory = os.path.dirname(path)
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=directory)
+    target = os.path.abspath(_target(path))
+    directory = os.path.dirname(target)
+    tmp = None
     try:
+        os.makedirs(directory, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(target), suffix=".json", dir=directory)
         os.fchmod(fd, 0o644)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
             # json.dumps uses the C encoder (json.dump the pure-Python one): same text, 2x faster
             fh.write(json.dumps(profile.to_document(), separators=(",", ":")))
             fh.flush()
             os.fsync(fh.fileno())
-        if backup and os.path.exists(path):
-            _keep_backup(path, directory)
-        os.replace(tmp, path)
+        kill_point("memory.written")
+        if backup and os.path.exists(target):
+            _keep_backup(target, directory)
+            kill_point("memory.backup")
+        os.replace(tmp, target)
+        tmp = None
+        kill_point("memory.replaced")
+    except OSError as exc:
+        if tmp is not None and os.path.exists(tmp):
+            os.unlink(tmp)
+        if exc.filename:
+            raise
+        raise OSError(exc.errno, f"{exc.strerror} (writing the memory file)", str(path)) from None
     except BaseException:
-        if os.path.exists(tmp):
+        if tmp is not None and os.path.exists(tmp):
             os.unlink(tmp)
         raise
     _fsync_directory(directory)
@@ -281,12 +410,78 @@ _FILE_LOCKS: dict[str, _FileLock] = {}
 """Memory files this process holds, by real path (shared by every MemoryStore)."""
 
 
+def acquire_lock_file(lock: str) -> int:
+    """``fcntl.flock(lock, LOCK_EX | LOCK_NB)`` on the file ``lock`` (created); its open
+    descriptor, the process id written in it.
+
+    The kernel drops the lock when the process dies. The file is the one at ``lock`` when
+    the lock is taken (a holder that removes it on release, :func:`release_lock_file`, does
+    not leave two processes each holding a lock of its own). Raises ``BlockingIOError`` if
+    another process holds it (its pid is the exception's ``filename2``), another
+    ``OSError`` if the file cannot be opened or locked.
+    """
+    for _ in range(100):
+        fd = os.open(lock, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o644)
+        try:
+            if not stat.S_ISREG(os.fstat(fd).st_mode):
+                raise OSError(errno.EINVAL, "not a regular file", lock)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError as exc:
+                other = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
+                raise BlockingIOError(exc.errno, exc.strerror, lock, None, other) from None
+            try:
+                same = os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                os.ftruncate(fd, 0)
+                os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+                return fd
+        except BaseException:
+            os.close(fd)
+            raise
+        os.close(fd)          # the holder removed the file as we locked it: take the new one
+    raise OSError(errno.EAGAIN, "the lock file keeps changing", lock)
+
+
+def release_lock_file(fd: int, lock: str) -> None:
+    """Remove the lock file ``lock`` (if it is still the one ``fd`` holds) and release it."""
+    try:
+        try:
+            if os.stat(lock, follow_symlinks=False).st_ino == os.fstat(fd).st_ino:
+                os.unlink(lock)
+        except OSError:
+            pass
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+def _remove_leftovers(target: str) -> None:
+    """Temporary files of ``target`` that a killed process left (only its own names)."""
+    directory, prefix = os.path.dirname(os.path.abspath(target)), _temporary_prefix(target)
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return
+    for name in names:
+        if name.startswith(prefix):
+            try:
+                os.unlink(os.path.join(directory, name))
+            except OSError:
+                pass
+
+
 def lock_memory_file(path: str, key: str) -> None:
     """Claim ``path`` for the controller ``key`` of this process (idempotent for ``key``).
 
-    Takes ``fcntl.flock(FILE.lock, LOCK_EX | LOCK_NB)``; the kernel drops it when the process
-    dies, so a killed run never leaves a stale lock. Raises :class:`MemoryFileError` if another
-    process, or another key of this process, holds the file.
+    The path is checked first (:func:`check_memory_path`), then ``FILE.lock`` is locked
+    (:func:`acquire_lock_file`); the kernel drops the lock when the process dies, so a
+    killed run never leaves a stale lock, and :func:`unlock_memory_files` removes the file.
+    Holding it, the temporary files a killed writer of ``FILE`` left are removed. Raises
+    :class:`MemoryFileError` if another process, or another key of this process, holds the
+    file, or if the path or its lock file cannot be used.
     """
     real = os.path.realpath(path)
     held = _FILE_LOCKS.get(real)
@@ -296,35 +491,28 @@ def lock_memory_file(path: str, key: str) -> None:
         raise MemoryFileError(
             f"memory file {path!r} is already used by controller {held.key!r} in this process; "
             f"two controllers must not learn into one memory file (give {key!r} its own file)")
+    check_memory_path(path)
     lock = real + LOCK_SUFFIX
-    os.makedirs(os.path.dirname(real), exist_ok=True)
-    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        os.makedirs(os.path.dirname(real), exist_ok=True)
+        fd = acquire_lock_file(lock)
+    except BlockingIOError as exc:
+        raise MemoryFileError(
+            f"memory file {path!r} is in use by another process (pid {exc.filename2}, lock "
+            f"{lock!r}); wait until it ends or use another memory file") from None
     except OSError as exc:
-        try:
-            other = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
-        finally:
-            os.close(fd)
-        if exc.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-            raise MemoryFileError(
-                f"memory file {path!r} is in use by another process (pid {other}, lock "
-                f"{lock!r}); wait until it ends or use another memory file") from None
-        raise MemoryFileError(f"memory file {path!r}: cannot lock {lock!r} ({exc.strerror})") from None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, f"{os.getpid()}\n".encode("ascii"), 0)
+        raise MemoryFileError(f"memory file {path!r}: cannot lock {lock!r} ({exc.strerror}); "
+                              f"the lock must be a regular file beside the memory file") from None
     _FILE_LOCKS[real] = _FileLock(fd, key, path)
+    _remove_leftovers(real)
 
 
 def unlock_memory_files(key: str) -> None:
-    """Release every memory file that ``key`` holds in this process."""
+    """Release every memory file that ``key`` holds in this process (the lock files removed)."""
     for real, held in list(_FILE_LOCKS.items()):
         if held.key == key:
             del _FILE_LOCKS[real]
-            try:
-                fcntl.flock(held.fd, fcntl.LOCK_UN)
-            finally:
-                os.close(held.fd)
+            release_lock_file(held.fd, real + LOCK_SUFFIX)
 
 
 def _identity(path: str):

@@ -8,15 +8,156 @@
 
 Both run one trial at a time (:meth:`run_trial`), the controller committing the trial to its
 memory at the trial's last sample; a trial stopped by the controller (a bad signal, the
-divergence bound) or by an FMU's error raises :class:`TrialStopped` and commits nothing.
-:mod:`lic.experiment` drives them.
+divergence bound, a memory file that cannot be written) or by an FMU's error raises
+:class:`TrialStopped` and commits nothing. :mod:`lic.experiment` drives them.
+
+Interrupts. :class:`SafeInterrupts` turns SIGINT and SIGTERM during a run into
+:class:`RunInterrupted`, raised only where nothing is left half-done: never inside an FMU's
+code (pythonfmu answers a Python exception there with ``fmi2Fatal`` -- which the master then
+reports as a plant fault -- and may crash the host), never inside a commit to the memory
+file, never inside a step that writes the results folder. A signal that lands in such a
+place is acted on as soon as the code returns (re-delivered every few milliseconds); one
+that lands after the trial's commit lets that trial be recorded first. Each engine says
+which code it must not interrupt (:meth:`FmuEngine.unsafe`).
 """
 from __future__ import annotations
 
+from contextlib import contextmanager
 import os
+import signal
+import threading
 
 from .scenario import Scenario
 from .trial import TrialRecord
+
+INTERRUPT_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+REDELIVER_S = 0.002
+"""A signal deferred out of an FMU's code is looked at again after this long [s]."""
+
+
+class RunInterrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM stopped a run at a safe point (:class:`SafeInterrupts`).
+
+    Attributes
+    ----------
+    signum : int
+    trial : int or None
+        The trial that was running (not committed), or ``None`` between trials.
+    """
+
+    def __init__(self, signum: int, trial: int | None = None):
+        super().__init__(signal.Signals(signum).name)
+        self.signum, self.trial = int(signum), trial
+
+    @property
+    def signal_name(self) -> str:
+        return signal.Signals(self.signum).name
+
+    @property
+    def exit_status(self) -> int:
+        """``128 + signum``: 130 for SIGINT, 143 for SIGTERM."""
+        return 128 + self.signum
+
+
+def _memory_code() -> tuple:
+    """The code of a commit to the memory file (the cores', both engines)."""
+    from lic_controller import memory
+    from lic_controller.controller import LearningImpedanceController
+
+    return (os.path.dirname(memory.__file__) + os.sep + "memory.py",), \
+        (LearningImpedanceController._complete_trial.__code__,)
+
+
+def _in_code(frame, prefixes: tuple, codes: tuple = ()) -> bool:
+    """Whether ``frame`` or one of its callers runs code from ``prefixes`` (file names) or
+    one of ``codes``."""
+    while frame is not None:
+        code = frame.f_code
+        if code in codes or code.co_filename.startswith(prefixes):
+            return True
+        frame = frame.f_back
+    return False
+
+
+class SafeInterrupts:
+    """SIGINT and SIGTERM during a run, raised as :class:`RunInterrupted` at safe points.
+
+    A ``with`` block installs the handlers (in the main thread only; elsewhere it does
+    nothing) and restores the previous ones. Inside it:
+
+    * :meth:`hold` -- a block that writes files: a signal waits for its end;
+    * :meth:`trial` -- a trial on the engine: a signal stops it at once, except inside the
+      engine's :meth:`unsafe` code (re-delivered every :data:`REDELIVER_S`) or after the
+      trial was committed (then it waits for the trial's record, a :meth:`hold`).
+
+    Parameters
+    ----------
+    engine : FmuEngine or InProcessEngine
+        Says which code is unsafe to interrupt and how many trials are committed.
+    """
+
+    def __init__(self, engine):
+        self.engine = engine
+        self.pending: int | None = None
+        self.raised = False
+        self._holding = 0
+        self._trial = None          # (index, committed trials before it) while one runs
+        self._previous = {}
+
+    # -- installing ---------------------------------------------------------------------
+    def __enter__(self):
+        if threading.current_thread() is threading.main_thread():
+            for signum in INTERRUPT_SIGNALS + (signal.SIGALRM,):
+                self._previous[signum] = signal.signal(signum, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        if self._previous:
+            signal.setitimer(signal.ITIMER_REAL, 0.0)
+            for signum, handler in self._previous.items():
+                signal.signal(signum, handler)
+            self._previous = {}
+
+    # -- the blocks ---------------------------------------------------------------------
+    @contextmanager
+    def hold(self, raise_pending: bool = True):
+        """Signals wait until the block ends; then the pending one is raised (unless
+        ``raise_pending`` is false: the block finishes the run anyway)."""
+        self._holding += 1
+        try:
+            yield
+        finally:
+            self._holding -= 1
+        if self._holding == 0 and self.pending is not None and raise_pending and not self.raised:
+            self._raise(self.pending)
+
+    def start_trial(self, k: int) -> None:
+        """Trial ``k`` starts on the engine (until :meth:`end_trial`)."""
+        self._trial = (int(k), self.engine.committed_trials())
+
+    def end_trial(self) -> None:
+        self._trial = None
+
+    def _raise(self, signum: int):
+        self.raised = True
+        raise RunInterrupted(signum, None if self._trial is None else self._trial[0])
+
+    # -- the handler --------------------------------------------------------------------
+    def _handle(self, signum, frame):
+        if signum == signal.SIGALRM:
+            if self.pending is None:
+                return
+            signum = self.pending
+        elif self.pending is None:
+            self.pending = signum
+        if self.raised or self._holding:
+            return                  # already stopping, or a file is being written
+        if self._trial is not None and self.engine.committed_trials() > self._trial[1]:
+            return                  # the trial is committed: its record raises it (hold)
+        if self.engine.unsafe(frame):
+            signal.setitimer(signal.ITIMER_REAL, REDELIVER_S)
+            return
+        self._raise(signum)
 
 
 class TrialStopped(Exception):
@@ -61,6 +202,7 @@ class FmuEngine:
         self.build_dir = build_dir
         self.store = default_store   # the FMU instance finds its profile here by name
         self.cosim = None
+        self._unsafe = None
 
     def __enter__(self):
         from .build import build_fmus
@@ -76,6 +218,7 @@ class FmuEngine:
             cosim.close()
             raise
         self.cosim = cosim
+        self._unsafe = None
         return self
 
     def run_trial(self, k: int, contact_height: float, learning: bool) -> tuple[TrialRecord, int]:
@@ -99,6 +242,29 @@ class FmuEngine:
         """The instance is gone: forget its profile here and release the memory file's lock."""
         self.store.forget(self.key)
 
+    def committed_trials(self) -> int:
+        """The trials the controller's memory holds now."""
+        profile = self.store.peek(self.key)
+        return 0 if profile is None else profile.trials
+
+    def unsafe(self, frame) -> bool:
+        """Whether ``frame`` runs inside an FMU (its Python code, pythonfmu's, the FMI
+        plumbing) or a commit: no exception may be raised there."""
+        if self._unsafe is None:
+            import fmu_common
+            import pythonfmu
+
+            prefixes, codes = _memory_code()
+            prefixes += (os.path.dirname(pythonfmu.__file__) + os.sep,
+                         os.path.dirname(fmu_common.__file__) + os.sep, "<lic ")
+            if self.cosim is not None:
+                prefixes += tuple(os.path.realpath(f.unzipdir) + os.sep
+                                  for f in (self.cosim.controller, self.cosim.plant))
+                prefixes += tuple(str(f.unzipdir) + os.sep
+                                  for f in (self.cosim.controller, self.cosim.plant))
+            self._unsafe = (prefixes, codes)
+        return _in_code(frame, *self._unsafe)
+
 
 class InProcessEngine:
     """Trials on the cores without FMI (:func:`lic.reference_run.run_trial_in_process`).
@@ -121,6 +287,7 @@ class InProcessEngine:
     def run_trial(self, k: int, contact_height: float, learning: bool) -> tuple[TrialRecord, int]:
         """Trial ``k``: its record and the number of samples whose torque was saturated."""
         from lic_controller.controller import SignalError
+        from lic_controller.memory import MemoryFileError
 
         from .reference_run import make_controller, run_trial_in_process
 
@@ -134,6 +301,12 @@ class InProcessEngine:
             rec = run_trial_in_process(self.scenario, self.controller, k, contact_height)
         except SignalError as exc:
             raise TrialStopped(exc) from None
+        except (MemoryFileError, OSError) as exc:   # as the controller FMU: not committed
+            raise TrialStopped(RuntimeError(f"the trial's end could not be committed: {exc}")) \
+                from None
+        except (ArithmeticError, ValueError) as exc:   # as the plant FMU: its step failed
+            raise TrialStopped(RuntimeError(f"plant: step of trial {k} failed "
+                                            f"({type(exc).__name__}: {exc})")) from None
         return rec, self.controller.saturated_samples
 
     def __exit__(self, *exc):
@@ -142,6 +315,16 @@ class InProcessEngine:
     def release(self) -> None:
         """Release the memory file's lock (the profile stays in the private store)."""
         self.store.release(self.key)
+
+    def committed_trials(self) -> int:
+        """The trials the controller's memory holds now."""
+        profile = self.store.peek(self.key)
+        return 0 if profile is None else profile.trials
+
+    def unsafe(self, frame) -> bool:
+        """Whether ``frame`` runs inside a commit to the memory (the cores' code elsewhere
+        may be interrupted: the trial is dropped whole)."""
+        return _in_code(frame, *_memory_code())
 
 
 ENGINES = {FmuEngine.name: FmuEngine, InProcessEngine.name: InProcessEngine}

@@ -1,13 +1,17 @@
 """Repeated trials of a scenario: the Python API behind ``lic run``.
 
-A learning run is a sequence of named steps (:class:`LearningRun`): **prepare** (the memory
-file checked and locked, the results folder started, the progress bar), then for every
-trial **run a trial** on the engine (:mod:`lic.engines`; the controller **commits** the
-trial's update (14) to its memory at the trial's last sample) and **record** it (the
-metrics of :mod:`lic.metrics`, the results folder, the caller's callback), and **finish**
-(the memory file released, the folder consolidated and plotted). :func:`run_scenario` runs
-them in that order with the options of one :class:`RunOptions`; :func:`resume_run` goes on
-with a killed run.
+A learning run is a sequence of named steps (:class:`LearningRun`): **prepare** (the results
+folder locked, the memory file checked and locked, the results folder started, the progress
+bar), then for every trial **run a trial** on the engine (:mod:`lic.engines`; the controller
+**commits** the trial's update (14) to its memory at the trial's last sample) and **record**
+it (the metrics of :mod:`lic.metrics`, the results folder, the caller's callback), and
+**finish** (the memory file released, the folder consolidated and plotted, then marked
+complete). :func:`run_scenario` runs them in that order with the options of one
+:class:`RunOptions`; :func:`resume_run` goes on with a killed run.
+
+SIGINT and SIGTERM stop a run only at a safe point (:class:`lic.engines.SafeInterrupts`):
+the running trial is not committed (or, if its commit was done, it is recorded first), the
+summary says ``interrupted``, and :class:`~lic.engines.RunInterrupted` is raised.
 
 >>> from lic.scenario import default_scenario
 >>> from lic.experiment import run_scenario
@@ -17,15 +21,17 @@ with a killed run.
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, replace
+import math
 import os
 from pathlib import Path
+import sys
 import time
 from typing import Callable, Sequence
 
 import numpy as np
 
 from .engines import ENGINES as _ENGINE_CLASSES
-from .engines import FmuEngine, InProcessEngine, TrialStopped
+from .engines import FmuEngine, InProcessEngine, RunInterrupted, SafeInterrupts, TrialStopped
 from .metrics import reference_on_grid, trial_metrics
 from .scenario import Scenario
 
@@ -62,6 +68,8 @@ class ExperimentResult:
     """``{"trial", "kind", "reason"}`` if a trial was stopped (``kind``: ``"diverged"`` or
     ``"fault"``); that trial and the ones after it did not run, the learned profile is the
     last committed one."""
+    warnings: list = field(default_factory=list)
+    """What the run accepted with ``force`` (also in the summary's ``warnings``)."""
 
     def rms_impedance_error(self) -> np.ndarray:
         """RMS impedance error (36) per trial and joint, shape (trials, 3)."""
@@ -82,9 +90,10 @@ class RunOptions:
     build_dir : path
         Where the FMUs are built (rebuilt only when their sources changed).
     out_dir : path, optional
-        Write the results folder there (:class:`lic.results.ResultsWriter`) and plot it.
+        Write the results folder there (:class:`lic.results.ResultsWriter`; its lock,
+        :mod:`lic.results.lock`, is held for the run) and plot it.
     progress : bool
-        Show a progress bar over trials.
+        Show progress over trials: a bar on a terminal, else a line every tenth of the run.
     keep_records : bool
         Keep every trial's time series in the result (they are written to ``out_dir``
         as they finish either way).
@@ -92,11 +101,15 @@ class RunOptions:
         Learning on/off per trial (default: the scenario's setting).
     memory_file : str
         Controller memory file ("" for none). It is checked (and locked) before the first
-        trial: a corrupted or mismatched file raises :class:`MemoryFileError` and is left alone.
+        trial: a corrupted or mismatched file raises :class:`MemoryFileError` and is left
+        alone; a profile learned with other gains is refused unless ``force``.
     controller_name : str, optional
         Instance name of the controller (its memory key); default: unique per run.
     on_trial : callable, optional
         Called as ``on_trial(record, metrics)`` after every trial.
+    on_start : callable, optional
+        Called as ``on_start(run)`` (the :class:`LearningRun`) once the run is prepared
+        (folder and memory file checked and locked), before the first trial.
     fresh : bool
         Start from ``m_0 = 0``: move ``memory_file`` aside first (``FILE.<date>-<time>.bak``).
     first_trial : int
@@ -105,6 +118,17 @@ class RunOptions:
         Go on with the run in ``out_dir`` (see :func:`resume_run`).
     overwrite : bool
         Replace a run already in ``out_dir`` (``False``: refuse with ``ResultsError``).
+    series_every : int, optional
+        Keep the full time series of every K-th trial (and the first, last and 1-2-5
+        trials) in ``trials.h5``; default: every trial up to 100 trials, else about 100
+        (:func:`lic.results.layout.default_series_every`). Every trial's measures are kept.
+    plots : bool
+        Draw the plots of the folder at the end.
+    force : bool
+        Go on from a memory file learned with other gains (a warning, recorded in the
+        summary) instead of refusing it.
+    warnings : sequence of str
+        Recorded in the summary's ``warnings``.
     """
 
     trials: int | None = None
@@ -117,13 +141,79 @@ class RunOptions:
     memory_file: str = ""
     controller_name: str | None = None
     on_trial: Callable | None = None
+    on_start: Callable | None = None
     fresh: bool = False
     first_trial: int = 0
     resume: bool = False
     overwrite: bool = True
+    series_every: int | None = None
+    plots: bool = True
+    force: bool = False
+    warnings: Sequence[str] = ()
 
 
 _OPTION_NAMES = frozenset(f.name for f in fields(RunOptions))
+
+
+class LinesProgress:
+    """Progress as a line every ``every`` trials (for a log or a pipe, where a bar's
+    carriage returns would make one long line)."""
+
+    def __init__(self, total: int, initial: int, desc: str, stream=None):
+        self.total, self.n, self.desc = total, initial, desc
+        self.every = max(1, math.ceil(total / 10))
+        self.stream = stream or sys.stderr
+        self.start, self.first = time.perf_counter(), initial
+
+    def update(self, n: int = 1) -> None:
+        self.n += n
+        if self.n % self.every and self.n != self.total:
+            return
+        elapsed = time.perf_counter() - self.start
+        done = self.n - self.first
+        left = elapsed / done * (self.total - self.n) if done else float("nan")
+        print(f"{self.desc}: {self.n}/{self.total} trials, {elapsed:.1f} s"
+              + (f", about {left:.0f} s left" if self.n < self.total and done else ""),
+              file=self.stream, flush=True)
+
+    def set_postfix(self, **_):
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def check_memory_file(memory_file: str, scenario: Scenario):
+    """The profile in ``memory_file`` if it fits ``scenario``'s grid, ``None`` if there is no
+    file; :class:`~lic_controller.memory.MemoryFileError` (with what to do) if it is unusable.
+
+    A profile on another grid cannot be continued: the message says so (restoring
+    ``FILE.bak`` is suggested only if that one fits).
+    """
+    from lic_controller.memory import (MemoryFileError, backup_path, check_memory_path,
+                                       read_profile_file)
+
+    if not memory_file:
+        return None
+    check_memory_path(memory_file)
+    if not os.path.exists(memory_file):
+        return None
+    profile = read_profile_file(memory_file)
+    grid, n = scenario.grid, scenario.target.n
+    if profile.matches(grid, n):
+        return profile
+    bak, restore = backup_path(memory_file), ""
+    try:
+        if os.path.exists(bak) and read_profile_file(bak, hint=False).matches(grid, n):
+            restore = f"restore its previous version (mv {bak!r} {memory_file!r}), or "
+    except MemoryFileError:
+        pass
+    raise MemoryFileError(
+        f"memory file {memory_file!r} was learned on a grid of {profile.samples} samples of "
+        f"{profile.step_size:.6g} s for {profile.feedforward.shape[1]} joints; this scenario "
+        f"has {grid.samples} samples of {grid.step_size:.6g} s for {n} joints, so learning "
+        f"cannot go on from it: {restore}give another memory file (--memory-file), or start "
+        f"fresh (lic run --fresh moves {memory_file!r} aside)")
 
 
 class LearningRun:
@@ -131,7 +221,7 @@ class LearningRun:
 
     ``prepare()``, then ``run_trial(k)`` and ``record(...)`` for every ``k`` in
     :attr:`trial_indices` until a trial is stopped, then ``close()`` (always) and
-    ``finish()``; :func:`run_scenario` does exactly that.
+    ``finish()``; :func:`run_scenario` does exactly that, inside :attr:`interrupts`.
 
     Parameters
     ----------
@@ -152,9 +242,12 @@ class LearningRun:
         else:
             self.engine = InProcessEngine(scenario, self.name, options.memory_file)
         self.store = self.engine.store
-        self.writer = self.bar = self.profile = None
+        self.interrupts = SafeInterrupts(self.engine)
+        self.writer = self.bar = self.profile = self.lock = None
         self.records, self.metrics = [], []
         self.failure = None
+        self.warnings = list(options.warnings)
+        self.next_index = options.first_trial
         self.start = time.perf_counter()
 
     @property
@@ -169,36 +262,61 @@ class LearningRun:
 
     # -- prepare ------------------------------------------------------------------------
     def prepare(self) -> None:
-        """The memory file checked and locked, the results folder started, the progress bar.
+        """The results folder locked, the memory file checked and locked, the results
+        folder started, the progress bar.
 
         The memory file is read here, so that a bad file is refused with a plain
         ``MemoryFileError`` before any FMU starts; the FMU instance finds this profile by name.
         """
+        from lic_controller.memory import MemoryFileError, gains_record
+
         o, scenario = self.options, self.scenario
+        if o.out_dir is not None:
+            from .results import lock_results
+            self.lock = lock_results(o.out_dir)
         if o.fresh:
             self.store.start_fresh(self.name, o.memory_file)
+        elif self.store.peek(self.name) is None:
+            check_memory_file(o.memory_file, scenario)
         self.profile = self.store.load(self.name, scenario.grid, scenario.target.n,
                                        scenario.gains, o.memory_file)
+        if not o.resume:
+            from .results import gains_differences
+            differ = gains_differences(self.profile.gains, gains_record(scenario.gains))
+            if differ and not o.force:
+                raise MemoryFileError(
+                    f"memory file {o.memory_file!r} was learned with other settings than this "
+                    f"run's ({'; '.join(differ)}); give another memory file, start fresh "
+                    f"(--fresh), or go on from it anyway (--force)")
+            self.warnings += [f"going on from a memory learned with other settings: {d}"
+                              for d in differ]
         if o.out_dir is not None:
             from .results import ResultsWriter
             self.writer = ResultsWriter(o.out_dir, scenario, o.engine, memory_file=o.memory_file,
                                         memory_trials_at_start=self.profile.trials - o.first_trial,
-                                        planned_trials=self.trials, resume=o.resume,
-                                        keep_trials=o.first_trial, overwrite=o.overwrite)
+                                        planned_trials=self.trials, series_every=o.series_every,
+                                        resume=o.resume, keep_trials=o.first_trial,
+                                        overwrite=o.overwrite, warnings=self.warnings)
             if o.resume:
-                self.metrics.extend(self.writer.summary["trials"])
+                self.metrics.extend(self.writer.summary.get("trials", []))
         if o.progress:
-            from tqdm import tqdm
-            self.bar = tqdm(total=self.trials, initial=o.first_trial, unit="trial",
-                            desc=scenario.name, leave=False)
+            if sys.stderr.isatty():
+                from tqdm import tqdm
+                self.bar = tqdm(total=self.trials, initial=o.first_trial, unit="trial",
+                                desc=scenario.name, leave=False)
+            else:
+                self.bar = LinesProgress(self.trials, o.first_trial, scenario.name)
 
     # -- run a trial (the controller commits it at its last sample) ---------------------
     def run_trial(self, k: int):
         """Trial ``k`` on the engine: ``(record, saturated samples)``, or ``None`` when it
         was stopped (then :attr:`failure` says why and nothing of it is committed)."""
+        self.next_index = k
+        self.interrupts.start_trial(k)
         try:
             return self.engine.run_trial(k, self.heights[k], self.learning_of(k))
         except TrialStopped as stop:
+            self.interrupts.end_trial()
             self.failure = stop.failure(k)
             return None
 
@@ -208,45 +326,62 @@ class LearningRun:
 
     # -- record -------------------------------------------------------------------------
     def record(self, rec, saturated: int) -> dict:
-        """The trial's metrics, kept, written to the results folder, passed to ``on_trial``."""
-        o = self.options
-        m = trial_metrics(self.scenario, rec, self.reference)
-        m["saturated_samples"] = int(saturated)
-        self.metrics.append(m)
-        if o.keep_records:
-            self.records.append(rec)
-        if self.writer is not None:
-            committed = self.store.peek(self.name)
-            self.writer.add_trial(rec, m, committed.trials if committed is not None else None)
-        if o.on_trial is not None:
-            o.on_trial(rec, m)
-        if self.bar is not None:
-            self.bar.update(1)
-            self.bar.set_postfix(rms_w_z=f"{m['rms_impedance_error'][0]:.3g}")
+        """The trial's metrics, kept, written to the results folder, passed to ``on_trial``
+        (a signal waits until it is done: the trial is committed)."""
+        with self.interrupts.hold():
+            self.interrupts.end_trial()
+            o = self.options
+            m = trial_metrics(self.scenario, rec, self.reference)
+            m["saturated_samples"] = int(saturated)
+            self.metrics.append(m)
+            if o.keep_records:
+                self.records.append(rec)
+            if self.writer is not None:
+                self.writer.add_trial(rec, m, self.store.peek(self.name))
+            self.next_index = rec.trial + 1
+            if o.on_trial is not None:
+                o.on_trial(rec, m)
+            if self.bar is not None:
+                self.bar.update(1)
+                self.bar.set_postfix(rms_w_z=f"{m['rms_impedance_error'][0]:.3g}")
         return m
 
     # -- finish -------------------------------------------------------------------------
+    def interrupted(self, exc: RunInterrupted) -> None:
+        """The summary says ``interrupted`` and which trial was running (not committed) or
+        was to run next (:attr:`next_index`)."""
+        exc.trial = self.next_index
+        if self.writer is not None:
+            self.writer.interrupt(self.next_index, exc.signal_name)
+
     def close(self) -> None:
         """The progress bar closed and the memory file's lock released (also on errors)."""
         if self.bar is not None:
             self.bar.close()
         self.engine.release()
 
+    def release_folder(self) -> None:
+        """The results folder's lock released (and its lock file removed)."""
+        if self.lock is not None:
+            self.lock.release()
+
     def finish(self, committed) -> ExperimentResult:
         """The result; the results folder marked aborted (if a trial was stopped),
-        consolidated and plotted."""
+        consolidated, plotted and marked complete."""
         result = ExperimentResult(self.scenario, self.records, self.metrics,
                                   committed.feedforward.copy(), self.options.engine,
-                                  time.perf_counter() - self.start, failure=self.failure)
+                                  time.perf_counter() - self.start, failure=self.failure,
+                                  warnings=list(self.warnings))
         result.extra["committed_trials"] = committed.trials
         if self.writer is not None:
             if self.failure is not None:
                 self.writer.abort(self.failure["trial"], self.failure["reason"],
                                   self.failure["kind"])
-            result.out_dir = self.writer.finish(result)
-            if self.writer.summary["trials"]:
+            result.out_dir = self.writer.consolidate(result.final_profile)
+            if self.options.plots and self.writer.first is not None:
                 from .plots import plot_results
-                result.extra["plots"] = plot_results(result.out_dir)  # the PNGs written
+                result.extra["plots"] = plot_results(result.out_dir)
+            self.writer.complete(result.wall_time_s)
         return result
 
 
@@ -266,105 +401,171 @@ def run_scenario(scenario: Scenario, options: RunOptions | None = None,
 
     A trial stopped by a bad signal or by the divergence bound is not committed: the run
     stops there and ``result.failure`` says why (``summary.json``: ``status = "aborted"``).
+
+    Raises
+    ------
+    RunInterrupted
+        SIGINT or SIGTERM (``summary.json``: ``status = "interrupted"``); the trial that
+        was running is not committed, the ones before it are recorded.
     """
     unknown = sorted(set(overrides) - _OPTION_NAMES)
     if unknown:
         raise TypeError(f"run_scenario() got an unexpected keyword argument {unknown[0]!r}")
     options = replace(options or RunOptions(), **overrides)
     run = LearningRun(scenario, options)
-    try:
-        run.prepare()
-        with run.engine:
-            for k in run.trial_indices:
-                trial = run.run_trial(k)
-                if trial is None:
-                    break
-                run.record(*trial)
-        committed = run.committed()
-    finally:
-        run.close()
-    return run.finish(committed)
+    with run.interrupts:
+        try:
+            try:
+                with run.interrupts.hold():
+                    run.prepare()
+                if options.on_start is not None:
+                    options.on_start(run)
+                with run.engine:
+                    for k in run.trial_indices:
+                        trial = run.run_trial(k)
+                        if trial is None:
+                            break
+                        run.record(*trial)
+                committed = run.committed()
+            except RunInterrupted as exc:
+                with run.interrupts.hold(raise_pending=False):
+                    run.interrupted(exc)
+                raise
+            finally:
+                run.close()
+            with run.interrupts.hold(raise_pending=False):   # a signal here lets it finish
+                return run.finish(committed)
+        finally:
+            run.release_folder()
 
 
-def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: bool = False,
-               keep_records: bool = True, on_trial=None) -> ExperimentResult:
-    """Go on with the run in ``out_dir`` after a crash (or an abort), from its memory file.
-
-    The memory file's ``trials`` counter says which trials were committed
-    (:func:`lic.results.resume_point`): the run goes on at the next trial index, with that
-    trial's contact height and noise from the scenario's seed, so it ends with the same
-    learned profile as an uninterrupted run. Summary entries that the memory file does not
-    confirm are dropped; a trial whose learning was committed but whose results were lost
-    (killed between the two writes) is replayed without learning from ``FILE.bak`` (the
-    profile before it), which gives its exact time series, or else listed in ``lost_trials``.
-    """
-    from lic_controller.memory import read_profile_file
-
-    from .results import ResultsError, read_scenario, read_summary, resume_point
-
-    summary = read_summary(out_dir)
-    memory_file = summary.get("memory_file", "")
-    if not memory_file:
-        raise ResultsError(f"the run in {str(out_dir)!r} had no memory file: its learning "
-                           f"cannot be resumed (run it again)")
-    scenario = read_scenario(summary)
-    engine = summary.get("engine", "fmu")
-    planned = int(summary.get("planned_trials", scenario.trials))
-    if os.path.exists(memory_file):
-        memory_trials = read_profile_file(memory_file).trials
-    else:
-        memory_trials = int(summary.get("memory_trials_at_start", 0))
-        if memory_trials or summary.get("trials"):
-            raise ResultsError(f"the memory file {memory_file!r} of the run in {str(out_dir)!r} "
-                               f"is missing")
-    point = resume_point(summary, memory_trials)
-    if point["lost"]:
-        from .results import ResultsWriter
-        writer = ResultsWriter(out_dir, scenario, engine, resume=True,
-                               keep_trials=point["next_trial"])
-        still_lost = []
-        for k in point["lost"]:
-            replay = _replay_trial(scenario, engine, build_dir, memory_file, memory_trials, k,
-                                   point["next_trial"])
-            if replay is None:
-                still_lost.append(k)
-            else:
-                writer.add_trial(*replay, committed_trials=memory_trials)
-        if still_lost:
-            writer.note_lost(still_lost)
-    result = run_scenario(scenario, trials=planned, engine=engine, build_dir=build_dir,
-                          out_dir=out_dir, progress=progress, keep_records=keep_records,
-                          memory_file=memory_file, on_trial=on_trial,
-                          first_trial=point["next_trial"], resume=True)
-    result.extra.update(resumed_at=point["next_trial"], dropped=point["dropped"],
-                        replayed=point["lost"])
+def _finished_result(scenario, summary, engine, out_dir) -> ExperimentResult:
+    result = ExperimentResult(scenario, [], list(summary.get("trials", [])), None, engine, 0.0,
+                              out_dir=Path(out_dir))
+    result.extra.update(finished=True, resumed_at=None, dropped=[], replayed=[], lost=[])
     return result
 
 
-def _replay_trial(scenario, engine, build_dir, memory_file, memory_trials, k, committed):
+def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: bool = False,
+               keep_records: bool = True, on_trial=None, on_start=None, force: bool = False,
+               plots: bool = True) -> ExperimentResult:
+    """Go on with the run in ``out_dir`` after a crash (or an abort, or an interrupt), from
+    its memory file.
+
+    The folder is locked first (a run still going on there is refused before anything is
+    read). A finished run is left as it is (``result.extra["finished"]``). Otherwise the
+    memory file's ``trials`` counter says which trials were committed
+    (:func:`lic.results.resume_point`) and the memory file is checked against the run
+    (:func:`lic.results.memory_mismatches`: its gains and other recorded settings, its
+    counters, the fingerprint of the profile after the last recorded trial, an edited
+    scenario); a mismatch raises :class:`~lic.results.ResultsError` unless ``force`` (then
+    it is recorded in the summary's ``warnings``). The run goes on at the next trial index,
+    with that trial's contact height and noise from the scenario's seed, so it ends with the
+    same learned profile as an uninterrupted run. A trial whose learning was committed but
+    whose record was lost (killed between the two) is replayed without learning from the
+    profile before it (``FILE.bak``, or ``m_0 = 0`` for the run's first trial), which gives
+    its exact time series, or else listed in ``lost_trials``.
+    """
+    from lic_controller.memory import (MemoryFileError, backup_path, gains_record,
+                                       read_profile_file)
+
+    from .results import (ResultsError, check_summary, lock_results, memory_mismatches,
+                          read_scenario, read_summary, resume_point)
+
+    if not Path(out_dir).is_dir():
+        raise ResultsError(f"{str(out_dir)!r} is not a results folder (no such folder)")
+    with lock_results(out_dir):
+        summary = check_summary(read_summary(out_dir), f"{str(Path(out_dir) / 'summary.json')!r}")
+        scenario = read_scenario(summary)
+        engine = summary.get("engine", "fmu")
+        if engine not in ENGINES:
+            raise ResultsError(f"the run in {str(out_dir)!r} names an unknown engine {engine!r}")
+        if summary.get("status") == "complete":
+            return _finished_result(scenario, summary, engine, out_dir)
+        memory_file = summary.get("memory_file", "")
+        if not memory_file:
+            raise ResultsError(f"the run in {str(out_dir)!r} had no memory file: its learning "
+                               f"cannot be resumed (run it again)")
+        planned = int(summary.get("planned_trials", scenario.trials))
+        profile = check_memory_file(memory_file, scenario)
+        if profile is not None:
+            memory_trials = profile.trials
+        else:
+            memory_trials = int(summary.get("memory_trials_at_start", 0))
+            if memory_trials or summary.get("trials"):
+                raise ResultsError(f"the memory file {memory_file!r} of the run in "
+                                   f"{str(out_dir)!r} is missing")
+        point = resume_point(summary, memory_trials)
+        backup = None
+        try:
+            if profile is not None and os.path.exists(backup_path(memory_file)):
+                backup = read_profile_file(backup_path(memory_file), hint=False)
+        except MemoryFileError:
+            pass
+        mismatch = memory_mismatches(summary, gains_record(scenario.gains), profile, point, backup)
+        if mismatch and not force:
+            raise ResultsError(f"the memory file {memory_file!r} does not match the run in "
+                               f"{str(out_dir)!r}: {'; '.join(mismatch)}; restore the run's "
+                               f"memory file, or go on anyway with --force")
+        warnings = [f"resumed with a memory file that does not match: {m}" for m in mismatch]
+        replayed, still_lost = [], []
+        if point["lost"]:
+            from .results import ResultsWriter
+            writer = ResultsWriter(out_dir, scenario, engine, resume=True,
+                                   keep_trials=point["next_trial"], warnings=warnings)
+            warnings = []
+            for k in point["lost"]:
+                replay = _replay_trial(scenario, engine, build_dir, memory_file, memory_trials,
+                                       k, point["next_trial"], summary)
+                if replay is None:
+                    still_lost.append(k)
+                else:
+                    writer.add_trial(*replay, committed=profile)
+                    replayed.append(k)
+            if still_lost:
+                writer.note_lost(still_lost)
+        result = run_scenario(scenario, trials=max(planned, point["next_trial"]), engine=engine,
+                              build_dir=build_dir, out_dir=out_dir, progress=progress,
+                              keep_records=keep_records, memory_file=memory_file,
+                              on_trial=on_trial, on_start=on_start,
+                              first_trial=point["next_trial"], resume=True, plots=plots,
+                              warnings=warnings, force=force,
+                              series_every=summary.get("series_every"))
+    result.extra.update(finished=False, resumed_at=point["next_trial"], dropped=point["dropped"],
+                        replayed=replayed, lost=still_lost)
+    return result
+
+
+def _replay_trial(scenario, engine, build_dir, memory_file, memory_trials, k, committed, summary):
     """Re-run the lost trial ``k`` (the last committed one) on the profile before it.
 
-    Only possible for ``k = committed - 1`` with ``FILE.bak`` holding ``memory_trials - 1``
-    trials; returns ``(record, metrics)`` or ``None``.
+    That profile is ``FILE.bak`` if it holds ``memory_trials - 1`` trials, or ``m_0 = 0``
+    when ``k`` is the first trial the memory ever had (``memory_trials == 1``). Returns
+    ``(record, metrics)`` or ``None`` when neither is there.
     """
     import shutil
     import tempfile
 
     from lic_controller.memory import MemoryFileError, backup_path, read_profile_file
 
-    bak = backup_path(memory_file)
-    if k != committed - 1 or not os.path.exists(bak):
+    if k != committed - 1:
         return None
+    bak = backup_path(memory_file)
+    source = None
     try:
-        if read_profile_file(bak, hint=False).trials != memory_trials - 1:
-            return None
+        if os.path.exists(bak) and read_profile_file(bak, hint=False).trials == memory_trials - 1:
+            source = bak
     except MemoryFileError:
+        pass
+    if source is None and memory_trials != 1:
         return None
     with tempfile.TemporaryDirectory(prefix="lic-replay-") as tmp:
-        copy = os.path.join(tmp, "memory.json")
-        shutil.copyfile(bak, copy)
+        copy = ""
+        if source is not None:
+            copy = os.path.join(tmp, "memory.json")
+            shutil.copyfile(source, copy)
         replay = run_scenario(scenario, trials=k + 1, engine=engine, build_dir=build_dir,
-                              memory_file=copy, first_trial=k,
+                              memory_file=copy, first_trial=k, force=True,
                               learning_schedule=[False] * (k + 1), keep_records=True)
     if replay.failure is not None or not replay.records:
         return None

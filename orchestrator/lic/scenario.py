@@ -19,6 +19,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 import math
+from pathlib import Path
 import tomllib
 
 import numpy as np
@@ -138,14 +139,46 @@ def _number(name, value, low=None, high=None):
     return float(value)
 
 
+INT64 = (-2**63, 2**63 - 1)
+"""TOML's integers: 64 bits (a longer one is refused, as the TOML specification says)."""
+
+NAME_MAX = 100
+"""The longest scenario ``name`` (it names the results folder)."""
+
+
+def _check_integers(data, path: str = "") -> None:
+    """Every integer in ``data`` fits in 64 bits; else :class:`ScenarioError` naming the key."""
+    items = data.items() if isinstance(data, dict) else enumerate(data)
+    for key, value in items:
+        where = f"{path}{key}" if isinstance(data, dict) else f"{path[:-1]}[{key}]"
+        if isinstance(value, (dict, list)):
+            _check_integers(value, where + ".")
+        elif isinstance(value, int) and not isinstance(value, bool) \
+                and not INT64[0] <= value <= INT64[1]:
+            digits = len(str(abs(value)))
+            raise ScenarioError(f"parameter {where!r} is an integer of {digits} digits; allowed: "
+                                f"an integer in [-2**63, 2**63 - 1] (TOML's 64 bits)")
+
+
+def check_name(name) -> str:
+    """The scenario's ``name``: it names the results folder, so it is a short, printable file
+    name (no ``/``, ``\\``, control characters, not ``.`` or ``..``)."""
+    if not isinstance(name, str) or not name.strip() or "/" in name or "\\" in name \
+            or name in (".", "..") or len(name) > NAME_MAX \
+            or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ScenarioError(f"'name' must be a file name of 1 to {NAME_MAX} printable characters "
+                            f"without '/' or '\\' (it names the results folder), got {name!r}")
+    return name
+
+
 def scenario_from_dict(data: dict) -> Scenario:
     """Validate a full scenario dictionary (the default merged with overrides)."""
     if not isinstance(data, dict):
         raise ScenarioError(f"a scenario is a table of sections, got {type(data).__name__}")
+    _check_integers(data)
     data = merge(DEFAULT_SCENARIO, data)
     c, t, r, e = data["controller"], data["trial"], data["robot"], data["environment"]
-    if not isinstance(data["name"], str) or not data["name"].strip() or "/" in data["name"]:
-        raise ScenarioError(f"'name' must be a non-empty string without '/', got {data['name']!r}")
+    check_name(data["name"])
     try:
         target = TargetImpedance(*(_joint_vector(f"controller.{k}", c[k])
                                    for k in ("inertia", "damping", "stiffness")))
@@ -198,22 +231,47 @@ def _in_section(exc: ParameterError, section: str, other) -> ParameterError:
     return ParameterError(full, exc.value, exc.allowed)
 
 
+TOML_MAX_BYTES = 16 << 20
+"""The largest TOML file read [bytes]."""
+
+
 def read_toml(path, what: str, error=None) -> dict:
     """Read the TOML file ``path``; an unreadable or invalid file raises ``error``
     (default :class:`ScenarioError`) whose message names ``what`` and the file."""
     error = ScenarioError if error is None else error
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read(TOML_MAX_BYTES + 1)
     except OSError as exc:
         raise error(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    if len(raw) > TOML_MAX_BYTES:
+        raise error(f"{what} {str(path)!r} is larger than {TOML_MAX_BYTES} bytes: not a "
+                    f"{what}")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not UTF-8 text (byte {exc.start}); TOML files "
+                    f"are UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{what} {str(path)!r} nests arrays or tables too deeply") from None
 
 
 def load_scenario(path: str | None = None, overrides: dict | None = None) -> Scenario:
-    """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``."""
+    """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``.
+
+    A file that sets no ``name`` gives the scenario the file's name without its suffix
+    (``stiff.toml`` -> ``stiff``), which names its results folder.
+    """
     data = read_toml(path, "scenario file", ScenarioError) if path else {}
+    if path and "name" not in data:
+        stem = "".join("_" if ord(ch) < 32 or ord(ch) == 127 or ch == "\\" else ch
+                       for ch in Path(path).stem)[:NAME_MAX]
+        data = {**data, "name": stem if stem.strip() and stem not in (".", "..")
+                else DEFAULT_SCENARIO["name"]}
     merged = merge(DEFAULT_SCENARIO, data)
     if overrides:
         merged = merge(merged, overrides)

@@ -2,11 +2,15 @@
 
 Every run learns into a memory file (``--memory-file``, default ``OUT/memory.json``), so a
 run that was killed goes on with ``lic run --resume OUT``; ``--fresh`` moves an existing
-memory file aside (``FILE.<date>-<time>.bak``) and starts from ``m_0 = 0``.
+memory file aside (``FILE.<date>-<time>.bak``) and starts from ``m_0 = 0``. Nothing is
+printed before the run is prepared (folder and memory file checked and locked), so an error
+is the only output of a refused run. SIGINT and SIGTERM stop the run at a safe point: exit
+status 130 / 143, the running trial not committed.
 """
 from __future__ import annotations
 
 import os
+import signal
 import sys
 import time
 
@@ -18,11 +22,13 @@ def register(sub):
     p.add_argument("--config", metavar="FILE", help="TOML file overriding the default scenario")
     p.add_argument("--trials", type=int, help="number of trials (default: the scenario's, 30)")
     p.add_argument("--out", metavar="DIR",
-                   help="results folder (default: results/<scenario>-<date>-<time>)")
-    p.add_argument("--engine", choices=("fmu", "in-process"), default="fmu",
+                   help="results folder (default: results/<scenario>-<date>-<time>; the "
+                        "scenario is the file's name without .toml when it sets none)")
+    p.add_argument("--engine", choices=("fmu", "in-process"),
                    help="fmu: the FMUs through fmpy (default); in-process: the same cores without FMI")
     p.add_argument("--master", choices=("gauss-seidel", "jacobi"),
-                   help="master algorithm (default: the scenario's, gauss-seidel)")
+                   help="master algorithm (default: the scenario's, gauss-seidel); jacobi "
+                        "uses lead 2 unless the scenario sets one")
     p.add_argument("--build-dir", default="build", help="where the FMUs are built (default: build)")
     p.add_argument("--memory-file", default="", metavar="FILE",
                    help="controller memory file (keeps the learned profile across runs; "
@@ -30,65 +36,186 @@ def register(sub):
     p.add_argument("--fresh", action="store_true",
                    help="start from m_0 = 0: move the memory file aside to FILE.<date>-<time>.bak")
     p.add_argument("--resume", metavar="DIR",
-                   help="go on with the run in DIR (killed or stopped) from its last committed trial")
+                   help="go on with the run in DIR (killed, stopped or interrupted) from its "
+                        "last committed trial")
+    p.add_argument("--force", action="store_true",
+                   help="go on from a memory file learned with other gains, or (with --resume) "
+                        "one that does not match the run; the warning is kept in summary.json")
+    p.add_argument("--series-every", type=int, metavar="K",
+                   help="keep the full time series of every K-th trial in trials.h5 (and the "
+                        "first, last and 1, 2, 5, 10, 20, ... trials); default: every trial "
+                        "up to 100 trials, else about 100")
+    p.add_argument("--no-plots", action="store_true", help="do not draw the plots at the end")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+COLUMNS = (("trial", 5), ("rms w_z1 [N]", 12), ("rms w_θ2 [N m]", 14), ("rms w_θ3 [N m]", 14),
+           ("|e_z1| [mm]", 11), ("|e_θ2| [mrad]", 13), ("|e_θ3| [mrad]", 13),
+           ("F_max [N]", 9), ("X_s [mm]", 8), ("time [s]", 8))
+"""The table's columns and widths: the RMS impedance error (36) per joint, the largest
+trajectory error ``|X_d - X|``, the largest contact force, the plane height ``X_s`` and the
+trial's wall time."""
+
+HEADER = "  ".join(f"{name:>{width}}" for name, width in COLUMNS)
 
 
 def format_row(m: dict) -> str:
     w = m["rms_impedance_error"]
     e = m["max_abs_trajectory_error"]
-    return (f"{m['trial']:5d}  {w[0]:10.4g} {w[1]:10.4g} {w[2]:10.4g}  "
-            f"{e[0] * 1e3:8.3f} {e[1] * 1e3:8.4f} {e[2] * 1e3:8.4f}  "
-            f"{m['max_contact_force']:7.2f} {m['contact_height'] * 1e3:8.2f} {m['wall_time_s']:6.2f}")
+    values = (f"{m['trial']:d}", f"{w[0]:.4g}", f"{w[1]:.4g}", f"{w[2]:.4g}",
+              f"{e[0] * 1e3:.3f}", f"{e[1] * 1e3:.4f}", f"{e[2] * 1e3:.4f}",
+              f"{m['max_contact_force']:.2f}", f"{m['contact_height'] * 1e3:.2f}",
+              f"{m['wall_time_s']:.2f}")
+    return "  ".join(f"{v:>{width}}" for v, (_, width) in zip(values, COLUMNS))
 
 
-HEADER = ("trial   rms w_z1   rms w_θ2   rms w_θ3   |e_z1|mm |e_θ2|mrad |e_θ3|mrad  F_max N  X_s mm  time s")
+def plural(n: int, word: str) -> str:
+    """``1 trial``, ``2 trials``."""
+    return f"{n} {word}" + ("" if n == 1 else "s")
+
+
+def loop_delay(algorithm: str) -> int:
+    """Samples from the feedforward ``m[j]`` to the first ``z`` it moves under a master
+    algorithm: 1, plus 1 when the plant gets the previous sample's torque (Jacobi); the lead
+    of (14) must be at least this for the update to reach those samples."""
+    from lic.master import ORDERINGS
+
+    return 1 + any(call.sample == -1 for call in ORDERINGS[algorithm])
+
+
+def _raise_on_sigterm(signum, frame):
+    from lic.engines import RunInterrupted
+    raise RunInterrupted(signum)
 
 
 def run(args) -> int:
+    from lic.engines import RunInterrupted
+
+    previous = signal.signal(signal.SIGTERM, _raise_on_sigterm) if threading_main() else None
+    try:  # SIGTERM stops the command as Ctrl-C does (the run's own handlers take over in it)
+        return _resume(args) if args.resume else _new_run(args)
+    except RunInterrupted as exc:
+        trial = f" during trial {exc.trial}, which was not committed" if exc.trial is not None else ""
+        where = getattr(exc, "out_dir", None)
+        print(f"lic {args.command}: interrupted by {exc.signal_name}{trial}"
+              + (f"; the trials before it are recorded; go on with: lic run --resume {where}"
+                 if where else ""), file=sys.stderr)
+        return exc.exit_status
+    except KeyboardInterrupt:
+        print(f"lic {args.command}: interrupted", file=sys.stderr)
+        return 130
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def threading_main() -> bool:
+    import threading
+    return threading.current_thread() is threading.main_thread()
+
+
+def _on_trial(record, metrics):
     from tqdm import tqdm
+    tqdm.write(format_row(metrics))
 
-    from lic.experiment import resume_run, run_scenario
-    from lic.scenario import load_scenario
 
-    def on_trial(record, metrics):
-        tqdm.write(format_row(metrics))
+def _resume(args) -> int:
+    from lic.engines import RunInterrupted
+    from lic.experiment import resume_run
 
-    if args.resume:
-        clash = [flag for flag, given in (("--config", args.config), ("--trials", args.trials),
-                                          ("--out", args.out), ("--master", args.master),
-                                          ("--memory-file", args.memory_file),
-                                          ("--fresh", args.fresh)) if given]
-        if clash:
-            print(f"lic run: error: --resume goes on with the run as it was; it takes no "
-                  f"{', '.join(clash)}", file=sys.stderr)
-            return 2
-        print(f"resuming the run in {args.resume}")
+    clash = [flag for flag, given in (("--config", args.config), ("--trials", args.trials),
+                                      ("--out", args.out), ("--master", args.master),
+                                      ("--engine", args.engine),
+                                      ("--memory-file", args.memory_file),
+                                      ("--fresh", args.fresh),
+                                      ("--series-every", args.series_every is not None)) if given]
+    if clash:
+        print(f"lic run: error: --resume goes on with the run as it was; it takes no "
+              f"{', '.join(clash)}", file=sys.stderr)
+        return 2
+
+    def on_start(run):
+        print(f"resuming the run in {args.resume} at trial {run.options.first_trial} of "
+              f"{run.trials} ({run.options.engine} engine)")
+        for warning in run.warnings:
+            print(f"lic run: warning: {warning}", file=sys.stderr)
         print(HEADER)
-        result = resume_run(args.resume, build_dir=args.build_dir, progress=not args.no_progress,
-                            keep_records=False, on_trial=on_trial)
-        print(f"went on at trial {result.extra['resumed_at']}"
-              + (f" (replayed trial(s) {result.extra['replayed']} whose results were lost)"
-                 if result.extra["replayed"] else ""))
-        return report(result)
 
+    try:
+        result = resume_run(args.resume, build_dir=args.build_dir, progress=not args.no_progress,
+                            keep_records=False, on_trial=_on_trial, on_start=on_start,
+                            force=args.force, plots=not args.no_plots)
+    except RunInterrupted as exc:
+        exc.out_dir = args.resume
+        raise
+    if result.extra.get("finished"):
+        n = len(result.metrics)
+        print(f"the run in {args.resume} is finished ({n} of "
+              f"{plural(n, 'trial')} recorded); nothing to do")
+        return 0
+    if result.extra["replayed"]:
+        print(f"replayed {plural(len(result.extra['replayed']), 'trial')} "
+              f"{result.extra['replayed']} whose records were lost (learning was committed)")
+    if result.extra["lost"]:
+        print(f"lic run: warning: the record of trial(s) {result.extra['lost']} was lost and "
+              f"cannot be replayed (listed in summary.json's lost_trials)", file=sys.stderr)
+    return report(result)
+
+
+def _new_run(args) -> int:
+    from lic.engines import RunInterrupted
+    from lic.experiment import run_scenario
+    from lic.scenario import load_scenario, read_toml
+
+    if args.series_every is not None and args.series_every < 1:
+        print(f"lic run: error: --series-every must be an integer >= 1, got {args.series_every}",
+              file=sys.stderr)
+        return 2
     overrides = {}
     if args.trials is not None:
         overrides.setdefault("trial", {})["trials"] = args.trials
     if args.master:
         overrides["master"] = {"algorithm": args.master}
     scenario = load_scenario(args.config, overrides)
+    notes, warnings = [], []
+    delay = loop_delay(scenario.master)
+    if scenario.gains.lead < delay:
+        data = read_toml(args.config, "scenario file") if args.config else {}
+        controller = data.get("controller") if isinstance(data.get("controller"), dict) else {}
+        if "lead" in controller:
+            warnings.append(f"lead {scenario.gains.lead} is less than the {scenario.master} "
+                            f"master's loop delay of {delay} samples: the update cannot reach "
+                            f"the samples it should and lic analyze says the learning does not "
+                            f"converge; set [controller] lead = {delay}")
+        else:
+            overrides.setdefault("controller", {})["lead"] = delay
+            scenario = load_scenario(args.config, overrides)
+            notes.append(f"lead {delay} (the {scenario.master} master's loop delay; "
+                         f"[controller] lead chooses another)")
+    engine = args.engine or "fmu"
     out = args.out or f"results/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     memory_file = args.memory_file or os.path.join(out, "memory.json")
-    print(f"scenario {scenario.name}: {scenario.trials} trials of {scenario.grid.samples} samples "
-          f"at {1.0 / scenario.grid.step_size:g} Hz, engine {args.engine}, master {scenario.master}")
-    print(f"memory file: {memory_file}" + (" (fresh start)" if args.fresh else ""))
-    print(HEADER)
-    result = run_scenario(scenario, engine=args.engine, build_dir=args.build_dir, out_dir=out,
-                          progress=not args.no_progress, keep_records=False,
-                          memory_file=memory_file, on_trial=on_trial, fresh=args.fresh,
-                          overwrite=False)
+
+    def on_start(run):
+        print(f"scenario {scenario.name}: {plural(scenario.trials, 'trial')} of "
+              f"{scenario.grid.samples} samples at {1.0 / scenario.grid.step_size:g} Hz, engine "
+              f"{engine}, master {scenario.master}" + "".join(f", {n}" for n in notes))
+        print(f"memory file: {memory_file}" + (" (fresh start)" if args.fresh else ""))
+        for warning in warnings + run.warnings:
+            print(f"lic run: warning: {warning}", file=sys.stderr)
+        print(HEADER)
+
+    try:
+        result = run_scenario(scenario, engine=engine, build_dir=args.build_dir, out_dir=out,
+                              progress=not args.no_progress, keep_records=False,
+                              memory_file=memory_file, on_trial=_on_trial, on_start=on_start,
+                              fresh=args.fresh, overwrite=False, force=args.force,
+                              series_every=args.series_every, plots=not args.no_plots,
+                              warnings=warnings)
+    except RunInterrupted as exc:
+        exc.out_dir = out
+        raise
     return report(result, memory_file)
 
 
@@ -100,12 +227,15 @@ def report(result, memory_file: str = "") -> int:
         print(f"RMS impedance error, last / first trial: z1 {ratio[0]:.3g}, θ2 {ratio[1]:.3g}, "
               f"θ3 {ratio[2]:.3g}; {result.wall_time_s:.1f} s")
     print(f"results: {result.out_dir}")
+    plots = result.extra.get("plots")
+    if plots:
+        print(f"plots: {', '.join(os.path.basename(str(p)) for p in plots)}")
     if result.failure is not None:
         f = result.failure
         reason = " | ".join(line.strip() for line in f["reason"].splitlines() if line.strip())
+        committed = result.extra["committed_trials"]
         print(f"lic run: trial {f['trial']} was stopped ({f['kind']}) and not committed: {reason}; "
-              f"the memory keeps the last good profile ({result.extra['committed_trials']} "
-              f"committed trials); fix the cause, then lic run --resume {result.out_dir}",
-              file=sys.stderr)
+              f"the memory keeps the last good profile ({plural(committed, 'committed trial')}); "
+              f"fix the cause, then lic run --resume {result.out_dir}", file=sys.stderr)
         return 1
     return 0
