@@ -22,7 +22,8 @@ which code it must not interrupt (:meth:`FmuEngine.unsafe`).
 """
 from __future__ import annotations
 
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
+import inspect
 import os
 import signal
 import threading
@@ -98,6 +99,7 @@ class SafeInterrupts:
 
     def __init__(self, engine):
         self.engine = engine
+        engine.interrupts = self
         self.pending: int | None = None
         self.raised = False
         self._holding = 0
@@ -154,7 +156,11 @@ class SafeInterrupts:
             return                  # already stopping, or a file is being written
         if self._trial is not None and self.engine.committed_trials() > self._trial[1]:
             return                  # the trial is committed: its record raises it (hold)
-        if self.engine.unsafe(frame):
+        try:
+            unsafe = self.engine.unsafe(frame)
+        except Exception:    # noqa: BLE001 - a handler raises nothing but the interrupt
+            unsafe = True
+        if unsafe:
             signal.setitimer(signal.ITIMER_REAL, REDELIVER_S)
             return
         self._raise(signum)
@@ -202,23 +208,29 @@ class FmuEngine:
         self.build_dir = build_dir
         self.store = default_store   # the FMU instance finds its profile here by name
         self.cosim = None
+        self._fmi_code = _fmi_code()
         self._unsafe = None
+        self.interrupts = None       # set by SafeInterrupts
 
     def __enter__(self):
+        """Build the FMUs (if their sources changed; interruptible), then instantiate them
+        (a signal waits until both are made, so that none is left half-made)."""
         from .build import build_fmus
         from .master import CoSimulation
 
         paths = build_fmus(self.build_dir)
-        cosim = CoSimulation(paths["controller"], paths["plant"], controller_name=self.key,
-                             algorithm=self.scenario.master, memory_file=self.memory_file)
         try:
-            # the controller's error messages (bad signal, divergence) reach the logger
-            cosim.controller.slave.setDebugLogging(True, [])
+            with self.interrupts.hold() if self.interrupts is not None else nullcontext():
+                self.cosim = CoSimulation(paths["controller"], paths["plant"],
+                                          controller_name=self.key,
+                                          algorithm=self.scenario.master,
+                                          memory_file=self.memory_file)
+                self._unsafe = None       # now with the slaves' files
+                # the controller's error messages (bad signal, divergence) reach the logger
+                self.cosim.controller.slave.setDebugLogging(True, [])
         except BaseException:
-            cosim.close()
+            self.__exit__()
             raise
-        self.cosim = cosim
-        self._unsafe = None
         return self
 
     def run_trial(self, k: int, contact_height: float, learning: bool) -> tuple[TrialRecord, int]:
@@ -248,22 +260,50 @@ class FmuEngine:
         return 0 if profile is None else profile.trials
 
     def unsafe(self, frame) -> bool:
-        """Whether ``frame`` runs inside an FMU (its Python code, pythonfmu's, the FMI
-        plumbing) or a commit: no exception may be raised there."""
-        if self._unsafe is None:
-            import fmu_common
-            import pythonfmu
+        """Whether ``frame`` may run inside an FMI call, where no exception may be raised.
 
-            prefixes, codes = _memory_code()
-            prefixes += (os.path.dirname(pythonfmu.__file__) + os.sep,
-                         os.path.dirname(fmu_common.__file__) + os.sep, "<lic ")
-            if self.cosim is not None:
-                prefixes += tuple(os.path.realpath(f.unzipdir) + os.sep
-                                  for f in (self.cosim.controller, self.cosim.plant))
-                prefixes += tuple(str(f.unzipdir) + os.sep
-                                  for f in (self.cosim.controller, self.cosim.plant))
-            self._unsafe = (prefixes, codes)
-        return _in_code(frame, *self._unsafe)
+        Unsafe: a frame of an FMU's Python code (the slaves, pythonfmu, the FMI plumbing,
+        the FMU loader) or of a commit is on the stack; or a frame of the master or fmpy is
+        (an FMI call may be under way) and the innermost frame is not the master's or
+        fmpy's own code (the FMU may have called back into Python: an import, a log
+        message). Safe otherwise: between FMI calls, or outside the co-simulation (building
+        the FMUs can be interrupted at once).
+        """
+        if self._unsafe is None:
+            prefixes, codes, host, lic_dir, log_code, slave_base = self._fmi_code
+            prefixes += tuple(os.path.dirname(inspect.getfile(cls)) + os.sep
+                              for cls in _subclasses(slave_base))
+            self._unsafe = (prefixes, codes, host, lic_dir, log_code)
+        prefixes, codes, host, lic_dir, log_code = self._unsafe
+        if _in_code(frame, prefixes, codes):
+            return True
+        if not _in_code(frame, host):
+            return False
+        code = frame.f_code
+        return code is log_code or not code.co_filename.startswith(host + (lic_dir,))
+
+
+def _fmi_code() -> tuple:
+    """What :meth:`FmuEngine.unsafe` looks for (imported here, not in a signal handler)."""
+    import fmpy
+    import fmu_common
+    import pythonfmu
+
+    from . import master
+
+    prefixes, codes = _memory_code()
+    prefixes += (os.path.dirname(pythonfmu.__file__) + os.sep,
+                 os.path.dirname(fmu_common.__file__) + os.sep, "<lic ")
+    host = (os.path.dirname(fmpy.__file__) + os.sep, master.__file__)
+    return (prefixes, codes, host, os.path.dirname(__file__) + os.sep,
+            master._LogRouter._log.__code__, pythonfmu.Fmi2Slave)
+
+
+def _subclasses(cls) -> set:
+    out = set()
+    for sub in cls.__subclasses__():
+        out |= {sub} | _subclasses(sub)
+    return out
 
 
 class InProcessEngine:

@@ -13,6 +13,7 @@ import os
 from pathlib import Path
 import time
 
+from ..results.lock import lock_results
 from .cluster import ignore_interrupt_plugin, local_cluster
 from .execute import execute_run
 from .outcome import FINISHED, error_row, one_line
@@ -108,7 +109,7 @@ def run_sweep(spec: SweepSpec, out_dir, *, workers: int | None = None,
         After cancelling the pending runs and writing what finished.
     """
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    lock = lock_results(out_dir, "lic sweep")  # noqa: F841 - the folder's, until this returns
     plan = plan_runs(spec)
     parameters = spec.parameters
     rows = resumable_rows(out_dir, plan)
