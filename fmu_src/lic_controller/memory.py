@@ -337,6 +337,8 @@ def _keep_backup(path: str, directory: str) -> None:
             with open(tmp, "rb") as fh:
                 os.fsync(fh.fileno())
         os.replace(tmp, path + BACKUP_SUFFIX)
+        if os.path.lexists(tmp):   # FILE.bak was already FILE (a crash between the two
+            os.unlink(tmp)         # renames): rename() of two links to one file does nothing
     except BaseException:
         if os.path.lexists(tmp):
             os.unlink(tmp)

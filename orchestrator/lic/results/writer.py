@@ -155,8 +155,8 @@ class ResultsWriter:
         self.planned = int(self.summary["planned_trials"])
         self.every = int(self.summary["series_every"])
         self.trial_dir.mkdir(exist_ok=True)
+        self._write_summary(force=True)       # first: from here on the folder is a run
         self._write_index()
-        self._write_summary(force=True)
 
     # -- the steps of a run -------------------------------------------------------------
     def _start(self, overwrite: bool) -> None:
