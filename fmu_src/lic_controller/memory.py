@@ -73,6 +73,9 @@ MAX_ABS_FEEDFORWARD = 1e12
 KILL_AT = "LIC_TEST_KILL_AT"
 """Environment variable used only by the tests: ``NAME`` or ``NAME@n`` ends the process
 (``os._exit``) at the ``n``-th time (default the first) it reaches the kill point ``NAME``."""
+SIGNAL_AT = "LIC_TEST_SIGNAL_AT"
+"""Environment variable used only by the tests: ``NAME@n`` sends the process SIGINT (or
+``NAME@n:SIGTERM``) there instead."""
 KILL_TRACE = "LIC_TEST_KILL_TRACE"
 """Environment variable used only by the tests: a file to which every kill point reached
 is appended, one name a line."""
@@ -80,22 +83,26 @@ _KILL_COUNTS: dict = {}
 
 
 def kill_point(name: str) -> None:
-    """A named step of writing a file, where the tests can end the process (:data:`KILL_AT`).
-
-    Nothing happens unless one of the test variables is set.
-    """
-    at, trace = os.environ.get(KILL_AT), os.environ.get(KILL_TRACE)
-    if not at and not trace:
+    """A named step of writing a file, where the tests can end the process (:data:`KILL_AT`)
+    or signal it (:data:`SIGNAL_AT`). Nothing happens unless a test variable is set."""
+    at, trace, sig = (os.environ.get(KILL_AT), os.environ.get(KILL_TRACE),
+                      os.environ.get(SIGNAL_AT))
+    if not (at or trace or sig):
         return
     if trace:
         with open(trace, "a", encoding="utf-8") as fh:
             fh.write(name + "\n")
-    if at:
-        point, _, count = at.partition("@")
-        if point == name:
-            _KILL_COUNTS[name] = _KILL_COUNTS.get(name, 0) + 1
-            if _KILL_COUNTS[name] == (int(count) if count else 1):
+    _KILL_COUNTS[name] = _KILL_COUNTS.get(name, 0) + 1
+    for spec, action in ((at, "kill"), (sig, "signal")):
+        if not spec:
+            continue
+        point, _, rest = spec.partition("@")
+        count, _, signame = rest.partition(":")
+        if point == name and _KILL_COUNTS[name] == (int(count) if count else 1):
+            if action == "kill":
                 os._exit(137)
+            import signal
+            os.kill(os.getpid(), getattr(signal, signame or "SIGINT"))
 
 
 def _target(path: str) -> str:
