@@ -337,7 +337,11 @@ class LearningRun:
             if o.keep_records:
                 self.records.append(rec)
             if self.writer is not None:
-                self.writer.add_trial(rec, m, self.store.peek(self.name))
+                try:
+                    self.writer.add_trial(rec, m, self.store.peek(self.name))
+                except OSError as exc:
+                    self.writer.failed(rec.trial, exc)
+                    raise
             self.next_index = rec.trial + 1
             if o.on_trial is not None:
                 o.on_trial(rec, m)
@@ -377,7 +381,11 @@ class LearningRun:
             if self.failure is not None:
                 self.writer.abort(self.failure["trial"], self.failure["reason"],
                                   self.failure["kind"])
-            result.out_dir = self.writer.consolidate(result.final_profile)
+            try:
+                result.out_dir = self.writer.consolidate(result.final_profile)
+            except OSError as exc:
+                self.writer.failed(self.next_index, exc)
+                raise
             if self.options.plots and self.writer.first is not None:
                 from .plots import plot_results
                 result.extra["plots"] = plot_results(result.out_dir)

@@ -9,9 +9,11 @@ the rename so that the new name survives a power loss. A disk or permission erro
 """
 from __future__ import annotations
 
+import errno
 import json
 import os
 from pathlib import Path
+import re
 import tempfile
 
 import h5py
@@ -89,11 +91,25 @@ def write_json_atomic(path: Path, document, point: str | None = None) -> None:
     write_atomic(path, lambda tmp: Path(tmp).write_text(text, encoding="utf-8"), ".json", point)
 
 
+def _h5_failure(exc: Exception) -> OSError:
+    """An HDF5 library error while writing (h5py raises ``OSError`` or ``RuntimeError``
+    with the library's text) as an ``OSError`` with its errno and a one-line reason."""
+    text = str(exc)
+    found = re.search(r"error message = '([^']*)'", text)
+    number = re.search(r"errno = (\d+)", text)
+    code = getattr(exc, "errno", None) or (int(number.group(1)) if number else errno.EIO)
+    reason = found.group(1) if found else text.splitlines()[0] if text else type(exc).__name__
+    return OSError(code, f"{reason} (writing HDF5)")
+
+
 def write_h5_atomic(path: Path, fill, point: str | None = None) -> None:
     """Create the HDF5 file ``path`` by ``fill(h5)`` atomically (:func:`write_atomic`)."""
     def write(tmp):
-        with h5py.File(tmp, "w") as h5:
-            fill(h5)
+        try:
+            with h5py.File(tmp, "w") as h5:
+                fill(h5)
+        except (OSError, RuntimeError) as exc:
+            raise _h5_failure(exc) from None
     write_atomic(path, write, ".h5", point)
 
 

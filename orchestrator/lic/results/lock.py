@@ -43,20 +43,21 @@ class ResultsLock:
     """
 
     def __init__(self, out_dir, what: str = "lic run"):
+        self.released = True                     # until it is held
         out = Path(out_dir)
         if out.exists() and not out.is_dir():
             raise ResultsError(f"{str(out)!r} exists and is not a folder; give a folder "
                                f"(new or a results folder) as the results folder")
         try:
             out.mkdir(parents=True, exist_ok=True)
-        except FileExistsError:
+        except (FileExistsError, NotADirectoryError):
             raise ResultsError(f"{str(out)!r} cannot be made a folder (a file is in its "
                                f"path)") from None
         self.real = os.path.realpath(out)
-        self.released = False
         held = _HELD.get(self.real)
         if held is not None:
             held.count += 1
+            self.released = False
             return
         lock = os.path.join(self.real, LOCK)
         try:
@@ -70,6 +71,7 @@ class ResultsLock:
                 raise OSError(exc.errno, exc.strerror, lock) from None
             raise
         _HELD[self.real] = _Held(fd, lock, what)
+        self.released = False
 
     def release(self) -> None:
         """Let go (once); the last holder in this process removes the lock file."""

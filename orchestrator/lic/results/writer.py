@@ -154,9 +154,13 @@ class ResultsWriter:
             self.summary["warnings"] = self.summary.get("warnings", []) + list(warnings)
         self.planned = int(self.summary["planned_trials"])
         self.every = int(self.summary["series_every"])
-        self.trial_dir.mkdir(exist_ok=True)
         self._write_summary(force=True)       # first: from here on the folder is a run
-        self._write_index()
+        try:
+            self.trial_dir.mkdir(exist_ok=True)
+            self._write_index()
+        except OSError as exc:
+            self.failed(int(self.summary.get("trials_recorded", 0)), exc)
+            raise
 
     # -- the steps of a run -------------------------------------------------------------
     def _start(self, overwrite: bool) -> None:
@@ -246,6 +250,14 @@ class ResultsWriter:
         self.summary["aborted"] = {"trial": int(trial), "kind": kind, "reason": reason,
                                    "committed_trials": self.summary.get("committed_trials")}
         self._write_summary(force=True)
+
+    def failed(self, trial: int, exc: OSError) -> None:
+        """Writing the folder failed (a full disk, permissions): the summary says so if it
+        still can be written (``aborted`` with ``kind = "write error"``)."""
+        try:
+            self.abort(trial, str(exc), "write error")
+        except OSError:
+            pass
 
     def interrupt(self, trial: int, signal_name: str) -> None:
         """The run was interrupted (SIGINT, SIGTERM) while trial ``trial`` ran; that trial was
