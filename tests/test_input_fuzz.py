@@ -216,3 +216,19 @@ def test_bad_summaries_through_a_real_subprocess(template, tmp_path, document):
                           timeout=300)
     assert_clean(proc.returncode, proc.stderr)
     assert proc.returncode == 2
+
+
+@pytest.mark.parametrize("field, value", [("memory_file", "a\x00b"), ("memory_file", "/"),
+                                          ("memory_file", 7), ("engine", "warp"),
+                                          ("planned_trials", -1), ("series_every", 0),
+                                          ("memory_trials_at_start", 10**30)])
+def test_bad_summary_fields_are_refused(template, field, value):
+    summary = json.loads((template / "summary.json").read_text())
+    summary[field] = value
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        shutil.copytree(template, out)
+        (out / "summary.json").write_text(json.dumps(summary))
+        code, err = lic("run", "--resume", out, "--no-progress", "--no-plots")
+        assert_clean(code, err)
+        assert code == 2, err

@@ -129,6 +129,8 @@ def check_memory_path(path: str) -> str:
         The path of the file itself (the link's target for a link).
     """
     path = str(path)
+    if "\x00" in path:
+        raise MemoryFileError(f"memory file {path!r}: a path cannot hold a NUL character")
     if os.path.islink(path):
         try:
             real = os.path.realpath(path, strict=True)
