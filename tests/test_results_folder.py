@@ -306,6 +306,18 @@ def test_a_default_run_keeps_every_trial_and_the_reference(tmp_path):
         assert h5.attrs["layout"] == "consolidated" and h5["reference/X_d"].shape == (80, 3)
 
 
+def test_a_plot_that_fails_does_not_lose_the_run(tmp_path, monkeypatch):
+    import lic.plots
+
+    def broken(out_dir):
+        raise KeyError("trial_005")
+    monkeypatch.setattr(lic.plots, "plot_results", broken)
+    s = default_scenario().with_overrides({"trial": {"samples": 30, "trials": 2}})
+    result = run_scenario(s, engine="in-process", out_dir=tmp_path / "o", memory_file="")
+    assert read_summary(tmp_path / "o")["status"] == "complete"
+    assert result.warnings == ["the plots were not drawn: KeyError: 'trial_005'"]
+
+
 def test_a_write_error_names_the_file_and_exits_1(tmp_path):
     """A file-size limit (as a full disk would) while the trial's record is written."""
     out = tmp_path / "o"

@@ -388,7 +388,10 @@ class LearningRun:
                 raise
             if self.options.plots and self.writer.first is not None:
                 from .plots import plot_results
-                result.extra["plots"] = plot_results(result.out_dir)
+                try:
+                    result.extra["plots"] = plot_results(result.out_dir)
+                except Exception as exc:  # noqa: BLE001 - a plot never loses the results
+                    result.warnings.append(f"the plots were not drawn: {type(exc).__name__}: {exc}")
             self.writer.complete(result.wall_time_s)
         return result
 

@@ -230,6 +230,9 @@ def report(result, memory_file: str = "") -> int:
     plots = result.extra.get("plots")
     if plots:
         print(f"plots: {', '.join(os.path.basename(str(p)) for p in plots)}")
+    for warning in result.warnings:
+        if warning.startswith("the plots"):
+            print(f"lic run: warning: {warning}", file=sys.stderr)
     if result.failure is not None:
         f = result.failure
         reason = " | ".join(line.strip() for line in f["reason"].splitlines() if line.strip())
