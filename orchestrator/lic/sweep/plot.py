@@ -29,7 +29,7 @@ KEY_UNITS = {
     "robot.m1": "kg", "robot.m2": "kg", "robot.m3": "kg", "robot.a2": "m", "robot.a3": "m",
     "robot.gravity": "m/s²", "robot.viscous_friction": ("N s/m", "N m s/rad"),
     "robot.coulomb_friction": ("N", "N m"), "robot.coulomb_velocity": "m/s",
-    "robot.substeps": "RK4 steps per sample",
+    "robot.substeps": "sub-steps per sample", "robot.tolerance": "m, rad",
     "environment.contact_stiffness": "N/m", "environment.contact_height": "m",
     "environment.contact_height_variation": "m", "environment.contact_damping": "N s/m",
     "noise.position_std": ("m", "rad"), "noise.velocity_std": ("m/s", "rad/s"),
