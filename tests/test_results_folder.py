@@ -24,7 +24,8 @@ import pytest
 
 from lic.experiment import resume_run, run_scenario
 from lic.metrics import reference_on_grid
-from lic.results import (keeps_series, lock_results, read_metrics, read_reference, read_summary,
+from lic.results import (keeps_series, lock_results, read_metrics, read_reference,
+                         read_reference_series, read_summary,
                          read_trial, series_trials)
 from lic.scenario import default_scenario
 from lic_controller.memory import (MAX_FILE_BYTES, LearnedProfile, backup_path, gains_record,
@@ -294,7 +295,8 @@ def test_a_default_run_keeps_every_trial_and_the_reference(tmp_path):
                           plots=False)
     assert series_trials(out) == [0, 1, 2, 3]
     assert [m["trial"] for m in json.loads((out / "summary.json").read_text())["trials"]] == [0, 1, 2, 3]
-    ref = read_reference(out)
+    ref = read_reference_series(out)
+    np.testing.assert_array_equal(read_reference(out), ref["X_d"])
     xd, xd_dot, xd_ddot = reference_on_grid(s)
     np.testing.assert_array_equal(ref["X_d"], xd)
     np.testing.assert_array_equal(ref["Xdot_d"], xd_dot)

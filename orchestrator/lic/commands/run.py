@@ -110,6 +110,15 @@ def run(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
+def _hold_signals_to_exit() -> None:
+    """The run is over and its files are complete: from here to the process's exit SIGINT and
+    SIGTERM stay pending (then die with it), so a signal in these last moments neither turns
+    a finished run into an "interrupted" one nor kills the process with the signal's status
+    while the interpreter shuts down (when Python has put the default handlers back)."""
+    if threading_main():
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+
+
 def threading_main() -> bool:
     import threading
     return threading.current_thread() is threading.main_thread()
@@ -149,6 +158,7 @@ def _resume(args) -> int:
     except RunInterrupted as exc:
         exc.out_dir = args.resume
         raise
+    _hold_signals_to_exit()
     if result.extra.get("finished"):
         n = len(result.metrics)
         print(f"the run in {args.resume} is finished ({n} of "
@@ -216,6 +226,7 @@ def _new_run(args) -> int:
     except RunInterrupted as exc:
         exc.out_dir = out
         raise
+    _hold_signals_to_exit()
     return report(result, memory_file)
 
 

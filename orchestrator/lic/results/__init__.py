@@ -50,7 +50,8 @@ from .atomic import append_line, write_atomic, write_h5_atomic, write_json_atomi
 from .layout import (LOCK, METRICS, SUMMARY, TIME_SERIES, TRIAL_DIR, ResultsError,
                      default_series_every, keeps_series, trial_name)
 from .lock import ResultsLock, lock_results
-from .reader import (read_metrics, read_reference, read_scenario, read_summary, read_trial,
+from .reader import (read_final_profile, read_metrics, read_reference, read_reference_series,
+                     read_scenario, read_summary, read_trial,
                      recorded_trials, series_trials)
 from .resume import check_summary, gains_differences, memory_mismatches, resume_point
 from .writer import ResultsWriter, profile_fingerprint
@@ -58,7 +59,8 @@ from .writer import ResultsWriter, profile_fingerprint
 __all__ = ["LOCK", "METRICS", "SUMMARY", "TIME_SERIES", "TRIAL_DIR", "ResultsError",
            "ResultsLock", "ResultsWriter", "append_line", "check_summary",
            "default_series_every", "gains_differences", "keeps_series", "lock_results",
-           "memory_mismatches", "profile_fingerprint", "read_metrics", "read_reference",
+           "memory_mismatches", "profile_fingerprint", "read_final_profile", "read_metrics",
+           "read_reference", "read_reference_series",
            "read_scenario", "read_summary", "read_trial", "recorded_trials", "resume_point",
            "series_trials", "trial_name", "write_atomic", "write_h5_atomic",
            "write_json_atomic"]
