@@ -123,3 +123,20 @@ def test_lic_plot_refuses_bad_trials_in_one_line(run_dir, tmp_path, capsys, args
 def test_lic_plot_of_a_folder_without_a_run(tmp_path, capsys):
     assert main(["plot", str(tmp_path)]) == 2
     assert "not a results folder" in capsys.readouterr().err
+
+
+def test_a_run_that_keeps_some_time_series_plots_only_those(tmp_path, capsys):
+    # --series-every 3: the time series of trials 0, 1, 2, 3, 5, 6, 9, 10, 11 (every third,
+    # the first ones and the last); the plots draw from those and refuse another by name
+    s = default_scenario().with_overrides({"trial": {"samples": 60, "trials": 12}})
+    out = tmp_path / "run"
+    run_scenario(s, engine="in-process", out_dir=out, memory_file=str(out / "m.json"),
+                 series_every=3, plots=False)
+    from lic.results import series_trials
+    kept = series_trials(out)
+    assert len(kept) < 12 and 4 not in kept and kept[-1] == 11
+    written = plot_results(out)
+    assert [p.name for p in written] == list(PLOTS)
+    assert main(["plot", str(out), "--trials", "4", "--out", str(tmp_path / "p")]) == 2
+    err = capsys.readouterr().err
+    assert "= 4 is invalid" in err and str(kept) in err

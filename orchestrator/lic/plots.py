@@ -32,7 +32,7 @@ import numpy as np  # noqa: E402
 from lic_controller.parameters import ParameterError  # noqa: E402
 
 from .results.reader import (read_final_profile, read_reference, read_summary,  # noqa: E402
-                             read_trial, recorded_trials)
+                             read_trial, series_trials)
 
 PLOTS = ("impedance_error.png", "trajectory_error.png", "trajectory.png", "feedforward.png",
          "contact_force.png", "rms_impedance_error.png")
@@ -82,7 +82,7 @@ def select_trials(recorded, wanted=None, name: str = "trials") -> list[int]:
     Parameters
     ----------
     recorded : sequence of int
-        The trials the folder holds (:func:`lic.results.recorded_trials`).
+        The trials whose time series the folder keeps (:func:`lic.results.series_trials`).
     wanted : sequence of int or "last", optional
         Trial numbers, ``"last"`` for the last recorded one; default :func:`default_trials`.
     name : str
@@ -100,7 +100,7 @@ def select_trials(recorded, wanted=None, name: str = "trials") -> list[int]:
         return default_trials(recorded)
     allowed = f"trials {recorded[0]} .. {recorded[-1]} of this run, or 'last'"
     if len(recorded) != recorded[-1] - recorded[0] + 1:
-        allowed = f"recorded trials {recorded}, or 'last'"
+        allowed = f"trials whose time series the folder keeps {recorded}, or 'last'"
     chosen = set()
     for item in wanted:
         if isinstance(item, str) and item.strip().lower() == "last":
@@ -119,7 +119,7 @@ class _Run:
     """What the figures draw, read once from the folder."""
 
     summary: dict
-    recorded: list
+    recorded: list    # the trials whose time series the folder keeps
     trials: list
     data: dict        # trial -> read_trial(...)
     xd: np.ndarray    # (N, 3)
@@ -142,7 +142,7 @@ class _Run:
 
 def _read(out_dir: Path, trials) -> _Run:
     summary = read_summary(out_dir)
-    recorded = recorded_trials(summary)
+    recorded = series_trials(out_dir)   # the trials whose time series the folder keeps
     chosen = select_trials(recorded, trials)
     heights = {m["trial"]: m.get("contact_height") for m in summary["trials"]}
     return _Run(summary, recorded, chosen, {k: read_trial(out_dir, k) for k in chosen},
@@ -297,10 +297,12 @@ def _contact_force(run: _Run, path: Path) -> Path:
 
 def _rms_per_trial(run: _Run, path: Path) -> Path:
     rms = np.array([m["rms_impedance_error"] for m in run.summary["trials"]])
+    trials = [m["trial"] for m in run.summary["trials"]]   # every recorded trial's measures
     fig = plt.figure(figsize=(9, 4.6), layout="constrained")
     ax = fig.subplots()
     for i in range(3):
-        ax.semilogy(run.recorded, rms[:, i], "o-", ms=3, label=f"{JOINTS[i]} [{FORCE_UNITS[i]}]")
+        ax.semilogy(trials, rms[:, i], "o-" if len(trials) <= 200 else "-", ms=3,
+                    label=f"{JOINTS[i]} [{FORCE_UNITS[i]}]")
     ax.set_xlabel("trial k")
     ax.set_ylabel("RMS of w_k (36) [N, N m]")
     ax.grid(True, which="both", alpha=0.3)
