@@ -106,17 +106,18 @@ def test_a_profile_learned_with_another_q_is_refused_unless_accepted():
     store = MemoryStore()
     run_trials(with_q(5.0), 1, key="k", store=store)
     before = store.peek("k").feedforward.copy()
-    with pytest.raises(MemoryFileError, match=r"q_cutoff: \[5.0, 5.0, 5.0\] in the profile, "
-                                              r"\[8.0, 8.0, 8.0\] now"):
+    with pytest.raises(MemoryFileError, match=r"q_cutoff: the profile records \[5.0, 5.0, 5.0\], "
+                                              r"this controller \[8.0, 8.0, 8.0\]"):
         LearningImpedanceController(paper_target_impedance(), with_q(8.0), GRID, REFERENCE,
                                     key="k", store=store)
     # the paper's law (no Q) against a profile learned with Q: named too
-    with pytest.raises(MemoryFileError, match=r"q_cutoff: \[5.0, 5.0, 5.0\] in the profile, none"):
+    with pytest.raises(MemoryFileError, match=r"q_cutoff: the profile records \[5.0, 5.0, 5.0\], this "
+                                              r"controller none \(no Q-filter\)"):
         LearningImpedanceController(paper_target_impedance(), paper_gains(), GRID, REFERENCE,
                                     key="k", store=store)
     c = LearningImpedanceController(paper_target_impedance(), with_q(8.0), GRID, REFERENCE,
                                     key="k", store=store, accept_other_gains=True)
-    assert len(c.warnings) == 1 and "q_cutoff: [5.0, 5.0, 5.0] in the profile" in c.warnings[0]
+    assert len(c.warnings) == 1 and "q_cutoff: the profile records [5.0, 5.0, 5.0]" in c.warnings[0]
     np.testing.assert_array_equal(c.profile.feedforward, before)   # it goes on from it
     same = LearningImpedanceController(paper_target_impedance(), with_q(5.0), GRID, REFERENCE,
                                        key="k", store=store)
@@ -133,9 +134,9 @@ def test_a_profile_learned_with_other_gains_names_each_difference():
         LearningImpedanceController(paper_target_impedance(), other, GRID, REFERENCE, key="g",
                                     store=store)
     text = str(info.value)
-    assert "k1: [100.0, 12.0, 12.0] in the profile, [120.0, 12.0, 12.0] now" in text
-    assert "beta: [1.5, 1.0, 1.0] in the profile, [1.5, 0.5, 1.0] now" in text
-    assert "lead: 1 in the profile, 2 now" in text and "alpha" not in text
+    assert "k1: the profile records [100.0, 12.0, 12.0], this controller [120.0, 12.0, 12.0]" in text
+    assert "beta: the profile records [1.5, 1.0, 1.0], this controller [1.5, 0.5, 1.0]" in text
+    assert "lead: the profile records 1, this controller 2" in text and "alpha" not in text
     assert "accept_other_gains" in text and "--force" in text
 
 

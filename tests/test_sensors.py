@@ -260,7 +260,7 @@ def test_lic_run_refuses_a_memory_of_another_q_unless_forced(tmp_path, capsys):
     capsys.readouterr()
     assert main(["run", "--config", str(other), "--out", str(tmp_path / "b"), *common]) == 2
     err = capsys.readouterr().err
-    assert "q_cutoff: [5.0, 5.0, 5.0] in the profile, [2.0, 2.0, 2.0] now" in err and "--force" in err
+    assert "q_cutoff: the memory file records [5.0, 5.0, 5.0], the run [2.0, 2.0, 2.0]" in err and "--force" in err
     assert main(["run", "--config", str(other), "--out", str(tmp_path / "c"), *common, "--force"]) == 0
     assert "warning" in capsys.readouterr().err
 
@@ -282,8 +282,8 @@ def test_the_controller_fmu_refuses_another_q_unless_accept_other_gains(fmus, tm
                 with pytest.raises(CoSimulationError) as info:
                     cosim.run_trial(scenario, 0, -0.02)
                 text = str(info.value)
-                assert "q_cutoff: [5.0, 5.0, 5.0] in the profile, [2.0, 2.0, 2.0] now" in text
-                assert "q_order: 2 in the profile, 3 now" in text and "accept_other_gains" in text
+                assert "q_cutoff: the profile records [5.0, 5.0, 5.0], this controller [2.0, 2.0, 2.0]" in text
+                assert "q_order: the profile records 2, this controller 3" in text and "accept_other_gains" in text
             else:
                 rec = cosim.run_trial(scenario, 0, -0.02)
                 assert rec.completed

@@ -244,7 +244,7 @@ def format_q_block(q: dict) -> list:
                         for x in v)
 
     cut = "off" if not any(q["q_cutoff_hz"]) else f"{vec(q['q_cutoff_hz'])} Hz, order {q['q_order']}"
-    rows = ["", f"with the scenario's Q-filter ({cut}) and sensors "
+    rows = [f"with the scenario's Q-filter ({cut}) and sensors "
                 f"({'on' if _sensors_on(q['sensors']) else 'off'}), long-trial, frozen-time:"]
     for group, b in q["monotonic_bound_q"].items():
         rows.append(f"  {SHOWN.get(group, group):<6} monotonic_bound_q = sup σ(Q(I + e^(jωhλ)ΛP)) = "
