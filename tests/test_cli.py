@@ -152,3 +152,17 @@ def test_lic_sweep_prints_its_table_and_applies_keep_runs_and_analyze_to_finishe
 
     assert main([*base, "--keep-runs", "--analyze"]) == 0      # now nothing is missing
     assert "0 run(s) executed, 2 resumed" in capsys.readouterr().out
+
+
+def test_lic_run_called_from_python_gives_the_callers_signal_mask_back(tmp_path, capsys):
+    """``lic`` holds SIGINT/SIGTERM once a run's files are complete, until its process exits;
+    ``main(argv)`` from Python (a test, a notebook) must not leave them blocked for the rest
+    of the caller's life (a forked child would inherit the mask and ignore Ctrl-C)."""
+    import signal
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, set())
+    config = tmp_path / "s.toml"
+    config.write_text("[trial]\nsamples = 20\ntrials = 1\n")
+    code = main(["run", "--config", str(config), "--out", str(tmp_path / "o"),
+                 "--engine", "in-process", "--no-progress", "--no-plots"])
+    assert code == 0, capsys.readouterr().err
+    assert signal.pthread_sigmask(signal.SIG_BLOCK, set()) == before

@@ -131,7 +131,20 @@ def _announce_build(args) -> None:
 
 
 def main(argv=None) -> int:
-    """Run ``lic`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status."""
+    """Run ``lic`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    Called with ``argv=None`` it is the process's entry point (the ``lic`` script): a run that
+    has written its files keeps SIGINT/SIGTERM pending until the process exits. Called with
+    an argument list (from Python, e.g. a test), the caller's signal mask is given back."""
+    from .commands.run import restore_signal_mask
+    try:
+        return _main(argv)
+    finally:
+        if argv is not None:
+            restore_signal_mask()
+
+
+def _main(argv) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)

@@ -115,8 +115,21 @@ def _hold_signals_to_exit() -> None:
     SIGTERM stay pending (then die with it), so a signal in these last moments neither turns
     a finished run into an "interrupted" one nor kills the process with the signal's status
     while the interpreter shuts down (when Python has put the default handlers back)."""
-    if threading_main():
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    global _mask_before_hold
+    if threading_main() and _mask_before_hold is None:
+        _mask_before_hold = signal.pthread_sigmask(signal.SIG_BLOCK,
+                                                   {signal.SIGINT, signal.SIGTERM})
+
+
+_mask_before_hold = None
+
+
+def restore_signal_mask() -> None:
+    """Undo :func:`_hold_signals_to_exit` (for a caller that goes on: ``lic.cli.main(argv)``)."""
+    global _mask_before_hold
+    if _mask_before_hold is not None and threading_main():
+        signal.pthread_sigmask(signal.SIG_SETMASK, _mask_before_hold)
+        _mask_before_hold = None
 
 
 def threading_main() -> bool:
