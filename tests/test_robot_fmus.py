@@ -194,11 +194,9 @@ fmu.close()
 
 
 # -- the engines ---------------------------------------------------------------------------
-@pytest.mark.parametrize("master, noise", [("gauss-seidel", False), ("jacobi", True)])
-def test_the_fmus_reproduce_the_in_process_run_bit_for_bit(build_dir, ur5, master, noise):
+@pytest.mark.parametrize("master", ["gauss-seidel", "jacobi"])
+def test_the_fmus_reproduce_the_in_process_run_bit_for_bit(build_dir, ur5, master):
     overrides = {"trial": {"samples": 1200, "trials": 2}, "master": {"algorithm": master}}
-    if noise:
-        overrides["noise"] = {"position_std": 1e-5, "velocity_std": 1e-4, "force_std": 0.1}
     scenario = ur5.with_overrides(overrides)
     ours = run_scenario(scenario, engine="in-process")
     fmus = run_scenario(scenario, engine="fmu", build_dir=build_dir)

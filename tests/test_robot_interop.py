@@ -108,7 +108,7 @@ def test_the_ssp_connects_six_axes(system):
                        PLANT: "resources/RobotPlant.fmu"}
     got = {(c.startElement, c.startConnector, c.endElement, c.endConnector)
            for c in ssd.system.connections}
-    assert got == set(connections(AXES)) and len(got) == 4 * AXES
+    assert got == set(connections(AXES, measured=False)) and len(got) == 4 * AXES
 
 
 def test_ecos_runs_the_ur5_system_with_our_numbers(system, scenario, tmp_path):

@@ -140,3 +140,15 @@ def test_any_robot_scenario_value_is_accepted_or_refused_with_a_named_error(data
         assert key in exc.name or key in str(exc), (section, key, value, str(exc))
     except ScenarioError as exc:
         assert key in str(exc), (section, key, value, str(exc))
+
+
+@pytest.mark.parametrize("override, key", [
+    ({"noise": {"force_std": 0.1}}, "noise.force_std"),
+    ({"sensors": {"position_resolution": 1e-5}}, "sensors.position_resolution"),
+    ({"sensors": {"differentiate_position": True}}, "sensors.differentiate_position")])
+def test_a_robot_scenario_with_sensor_models_is_refused_naming_the_key(override, key):
+    """The RobotPlant FMU measures exactly (its outputs have no sensor models): a robot
+    scenario that turns one on is refused, naming the key, rather than run without it."""
+    with pytest.raises(PARAMETER_ERRORS) as info:
+        default_scenario().with_overrides({"plant": {"kind": "robot"}, **override})
+    assert key in str(info.value) and "no sensor models" in str(info.value)

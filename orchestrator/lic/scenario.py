@@ -8,7 +8,8 @@ of it; unknown sections or keys are errors. Sections and keys::
     [controller]   axes (N), units (per axis "m" or "rad"; [] = the plant's),
                    inertia, damping, stiffness (M_m, C_m, K_m of (32)),
                    k1, a, alpha, beta, lead (gains (22)/(35)), learning,
-                   torque_limit, divergence_bound (SafetyLimits; 0 = off)
+                   torque_limit, divergence_bound (SafetyLimits; 0 = off),
+                   q_cutoff [Hz], q_order (the Q-filter of the update; 0 = off)
     [trajectory]   kind ("paper": the reference (33), its keys those of
                    lic_controller.reference.ReferenceTrajectory; "waypoints": waypoints =
                    [[[t, x], ...], ...] per axis, lic_controller.waypoints)
@@ -18,6 +19,7 @@ of it; unknown sections or keys are errors. Sections and keys::
     [environment]  contact_stiffness, contact_height, contact_height_variation, contact_damping;
                    robot: also contact_normal (the plane {n . x = contact_height})
     [noise]        position_std, velocity_std, force_std (added to the measurements), seeded
+    [sensors]      encoders, velocity estimator, force sensor (lic.sensors; all off)
     [master]       algorithm ("gauss-seidel" or "jacobi")
 
 The sections ``[robot]`` and ``[environment]`` hold the keys of the plant's kind, and
@@ -30,6 +32,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 import math
+from pathlib import Path
 import tomllib
 
 import numpy as np
@@ -43,6 +46,13 @@ from robot_plant.parameters import ParameterError as RobotParameterError
 from robot_plant.parameters import PlaneParameters, RobotParameters
 from scara_plant.parameters import EnvironmentParameters, ScaraParameters
 from scara_plant.parameters import ParameterError as PlantParameterError
+from sensor_models import SensorParameters
+
+from .sensors import DEFAULT_SENSORS, FMU_SEED_MAX, sensor_parameters
+
+ROBOT_SENSORS = {**DEFAULT_SENSORS, "force_measured": [True] * 3 + [False] * 3}
+"""A robot scenario's ``[sensors]``: every model off (the force sensor's channels are the
+tool's position axes)."""
 
 PARAMETER_ERRORS = (ParameterError, PlantParameterError, RobotParameterError)
 
@@ -70,6 +80,8 @@ DEFAULT_SCENARIO: dict = {
         "learning": True,
         "torque_limit": [0.0, 0.0, 0.0],
         "divergence_bound": [0.0, 0.0, 0.0],
+        "q_cutoff": 0.0,
+        "q_order": 2,
     },
     "trajectory": {
         "kind": "paper",
@@ -88,6 +100,7 @@ DEFAULT_SCENARIO: dict = {
         "contact_height_variation": 0.002, "contact_damping": 0.0,
     },
     "noise": {"position_std": 0.0, "velocity_std": 0.0, "force_std": 0.0},
+    "sensors": DEFAULT_SENSORS,
     "master": {"algorithm": "gauss-seidel"},
 }
 
@@ -110,6 +123,8 @@ DEFAULT_ROBOT_SCENARIO: dict = {
         "learning": True,
         "torque_limit": [0.0] * 6,
         "divergence_bound": [0.0] * 6,
+        "q_cutoff": 0.0,
+        "q_order": 2,
     },
     "trajectory": {
         "kind": "waypoints",
@@ -132,6 +147,7 @@ DEFAULT_ROBOT_SCENARIO: dict = {
         "contact_height_variation": 0.002, "contact_damping": 0.0,
     },
     "noise": {"position_std": 0.0, "velocity_std": 0.0, "force_std": 0.0},
+    "sensors": ROBOT_SENSORS,
     "master": {"algorithm": "gauss-seidel"},
 }
 """The paper's task (Fig. 4) on example-robot-data's UR5 in its 6-D task space
@@ -233,6 +249,8 @@ class Scenario:
     """The plant's kind (:data:`PLANT_KINDS`)."""
     units: tuple = ("m", "rad", "rad")
     """Per task axis ``"m"`` (a length) or ``"rad"`` (an angle)."""
+    sensors: SensorParameters = None
+    """What the controller measures of the plant (the ``[sensors]`` and ``[noise]`` sections)."""
 
     @property
     def name(self) -> str:
@@ -294,15 +312,47 @@ def _number(name, value, low=None, high=None):
     return float(value)
 
 
+INT64 = (-2**63, 2**63 - 1)
+"""TOML's integers: 64 bits (a longer one is refused, as the TOML specification says)."""
+
+NAME_MAX = 100
+"""The longest scenario ``name`` (it names the results folder)."""
+
+
+def _check_integers(data, path: str = "") -> None:
+    """Every integer in ``data`` fits in 64 bits; else :class:`ScenarioError` naming the key."""
+    items = data.items() if isinstance(data, dict) else enumerate(data)
+    for key, value in items:
+        where = f"{path}{key}" if isinstance(data, dict) else f"{path[:-1]}[{key}]"
+        if isinstance(value, (dict, list)):
+            _check_integers(value, where + ".")
+        elif isinstance(value, int) and not isinstance(value, bool) \
+                and not INT64[0] <= value <= INT64[1]:
+            digits = len(str(abs(value)))
+            raise ScenarioError(f"parameter {where!r} is an integer of {digits} digits; allowed: "
+                                f"an integer in [-2**63, 2**63 - 1] (TOML's 64 bits)")
+
+
+def check_name(name) -> str:
+    """The scenario's ``name``: it names the results folder, so it is a short, printable file
+    name (no ``/``, ``\\``, control characters, not ``.`` or ``..``)."""
+    if not isinstance(name, str) or not name.strip() or "/" in name or "\\" in name \
+            or name in (".", "..") or len(name) > NAME_MAX \
+            or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ScenarioError(f"'name' must be a file name of 1 to {NAME_MAX} printable characters "
+                            f"without '/' or '\\' (it names the results folder), got {name!r}")
+    return name
+
+
 def scenario_from_dict(data: dict) -> Scenario:
     """Validate a full scenario dictionary (the default of its plant kind merged with overrides)."""
     if not isinstance(data, dict):
         raise ScenarioError(f"a scenario is a table of sections, got {type(data).__name__}")
+    _check_integers(data)
     data = merge_scenario(default_data(), data)
     plant = data["plant"]["kind"]
     c, t, r, e = data["controller"], data["trial"], data["robot"], data["environment"]
-    if not isinstance(data["name"], str) or not data["name"].strip() or "/" in data["name"]:
-        raise ScenarioError(f"'name' must be a non-empty string without '/', got {data['name']!r}")
+    check_name(data["name"])
     n = require_int("controller.axes", c["axes"], 1, 1000)
     if plant == "scara" and n != 3:
         raise ParameterError("controller.axes", n, "3 for the SCARA (X = [z1, θ2, θ3]); a robot "
@@ -313,7 +363,9 @@ def scenario_from_dict(data: dict) -> Scenario:
         target = TargetImpedance(*(_joint_vector(f"controller.{k}", c[k], n)
                                    for k in ("inertia", "damping", "stiffness")))
         gains = LearningGains(*(_joint_vector(f"controller.{k}", c[k], n)
-                                for k in ("k1", "a", "alpha", "beta")), c["lead"])
+                                for k in ("k1", "a", "alpha", "beta")), c["lead"],
+                              q_cutoff=_joint_vector("controller.q_cutoff", c["q_cutoff"], n),
+                              q_order=c["q_order"])
         grid = TrialGrid(t["step_size"], t["samples"])
         limits = SafetyLimits(_joint_vector("controller.torque_limit", c["torque_limit"], n),
                               _joint_vector("controller.divergence_bound", c["divergence_bound"], n))
@@ -332,15 +384,31 @@ def scenario_from_dict(data: dict) -> Scenario:
         env = PlaneParameters(e["contact_normal"], e["contact_height"], e["contact_stiffness"],
                               e["contact_damping"])
     noise = {k: _number(f"noise.{k}", v, 0.0, 1e3) for k, v in data["noise"].items()}
+    if plant == "robot":         # the RobotPlant FMU measures exactly: no sensor models yet
+        on = [f"noise.{k}" for k, v in noise.items() if v > 0.0] + \
+             [f"sensors.{k}" for k, v in data["sensors"].items()
+              if k != "force_measured" and v != ROBOT_SENSORS[k]]
+        if on:
+            raise ParameterError(on[0], (noise | data["sensors"])[on[0].split(".")[1]],
+                                 f"its default (off) with plant.kind = \"robot\": the RobotPlant "
+                                 f"FMU has no sensor models ([sensors] and [noise] are the "
+                                 f"SCARA plant's)")
+        data["sensors"] = {**data["sensors"], "force_measured": [True] * 3 + [False] * (n - 3)}
+    sensors = sensor_parameters(data["sensors"], noise, grid.step_size, n)
+    seed = require_int("trial.seed", t["seed"], 0, 2**63 - 1)
+    if sensors.active and seed > FMU_SEED_MAX:
+        raise ParameterError("trial.seed", seed, f"an integer in [0, {FMU_SEED_MAX}] when a sensor "
+                                                 f"model or [noise] is on (the plant FMU's "
+                                                 f"sensor_seed is a 32-bit FMI Integer)")
     algorithm = data["master"]["algorithm"]
     if algorithm not in MASTER_ALGORITHMS:
         raise ParameterError("master.algorithm", algorithm, " or ".join(MASTER_ALGORITHMS))
     return Scenario(data=data, target=target, gains=gains, grid=grid, trajectory=trajectory,
                     robot=robot, environment=env,
                     trials=require_int("trial.trials", t["trials"], 1, 1_000_000),
-                    seed=require_int("trial.seed", t["seed"], 0, 2**63 - 1),
-                    learning=c["learning"], contact_height_variation=variation, noise=noise,
-                    master=algorithm, limits=limits, plant=plant, units=units)
+                    seed=seed, learning=c["learning"], contact_height_variation=variation,
+                    noise=noise, master=algorithm, limits=limits, sensors=sensors,
+                    plant=plant, units=units)
 
 
 def _axis_units(value, n: int, plant: str) -> tuple:
@@ -412,22 +480,47 @@ def _in_section(exc: ParameterError, section: str, other) -> ParameterError:
     return ParameterError(full, exc.value, exc.allowed)
 
 
+TOML_MAX_BYTES = 16 << 20
+"""The largest TOML file read [bytes]."""
+
+
 def read_toml(path, what: str, error=None) -> dict:
     """Read the TOML file ``path``; an unreadable or invalid file raises ``error``
     (default :class:`ScenarioError`) whose message names ``what`` and the file."""
     error = ScenarioError if error is None else error
     try:
         with open(path, "rb") as fh:
-            return tomllib.load(fh)
+            raw = fh.read(TOML_MAX_BYTES + 1)
     except OSError as exc:
         raise error(f"cannot read {what} {str(path)!r}: {exc.strerror}") from None
+    if len(raw) > TOML_MAX_BYTES:
+        raise error(f"{what} {str(path)!r} is larger than {TOML_MAX_BYTES} bytes: not a "
+                    f"{what}")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{what} {str(path)!r} is not UTF-8 text (byte {exc.start}); TOML files "
+                    f"are UTF-8") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{what} {str(path)!r} is not valid TOML: {exc}") from None
+    except RecursionError:
+        raise error(f"{what} {str(path)!r} nests arrays or tables too deeply") from None
 
 
 def load_scenario(path: str | None = None, overrides: dict | None = None) -> Scenario:
-    """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``."""
+    """The default scenario, overridden by the TOML file at ``path`` and then ``overrides``.
+
+    A file that sets no ``name`` gives the scenario the file's name without its suffix
+    (``stiff.toml`` -> ``stiff``), which names its results folder.
+    """
     data = read_toml(path, "scenario file", ScenarioError) if path else {}
+    if path and "name" not in data:
+        stem = "".join("_" if ord(ch) < 32 or ord(ch) == 127 or ch == "\\" else ch
+                       for ch in Path(path).stem)[:NAME_MAX]
+        data = {**data, "name": stem if stem.strip() and stem not in (".", "..")
+                else DEFAULT_SCENARIO["name"]}
     merged = merge_scenario(default_data(), data)
     if overrides:
         merged = merge_scenario(merged, overrides)

@@ -4,8 +4,9 @@ The ``.ssp`` file is a zip with
 
 * ``SystemStructure.ssd``: one system with the two FMUs as components (``controller``,
   ``plant``), their connectors (inputs, outputs and parameters, with units) and the
-  connections of :mod:`lic.master` (plant ``X, Xdot, F`` -> controller, controller ``T`` ->
-  plant), the units, and a default experiment of one trial;
+  connections of :mod:`lic.master` (the plant's measured outputs ``X_meas, Xdot_meas,
+  F_meas`` -> the controller's ``X, Xdot, F``, controller ``T`` -> plant; a robot's plant has
+  no sensor models: its ``X, Xdot, F``), the units, and a default experiment of one trial;
 * ``resources/LearningImpedanceController.fmu`` and ``resources/ScaraPlant.fmu`` (for a
   robot scenario: the controller of its axes and ``RobotPlant.fmu``, :func:`lic.build.sources_for`);
 * ``resources/controller.ssv`` and ``resources/plant.ssv``: the scenario's parameter set
@@ -14,6 +15,8 @@ The ``.ssp`` file is a zip with
   applies both with one name. The plant's ``environment.contact_height`` in it is that of the
   first trial; the heights of all trials are listed in the SSD's annotation
   ``org.lic.trials`` (an engine sets ``plant.environment.contact_height`` before each trial).
+  The plant's ``sensor_trial`` is -1 in it: the plant FMU numbers the trials of an instance
+  itself, so an engine that resets it between trials gets every trial's own sensor draws.
 
 The XML uses the prefixes ``ssd:``, ``ssc:``, ``ssv:`` of the standard's examples (ecos
 matches element names with these prefixes literally).
@@ -51,13 +54,17 @@ def _vec(name: str, n: int = 3) -> list[str]:
     return [f"{name}[{i}]" for i in range(1, n + 1)]
 
 
-def connections(axes: int = 3) -> list[tuple[str, str, str, str]]:
+def connections(axes: int = 3, measured: bool = True) -> list[tuple[str, str, str, str]]:
     """The connections ``(start element, start connector, end element, end connector)``.
 
-    The same as :class:`lic.master.CoSimulation`: plant ``X, Xdot, F`` -> controller,
-    controller ``T`` -> plant, each of ``axes`` entries.
+    The same as :class:`lic.master.CoSimulation`: the plant's ``X_meas, Xdot_meas, F_meas``
+    (what its sensors measure; the true outputs with the sensor models off) -> the
+    controller's ``X, Xdot, F``, controller ``T`` -> plant, each of ``axes`` entries;
+    ``measured = False`` (a robot plant, which has no sensor models): the plant's ``X, Xdot, F``.
     """
-    out = [(PLANT, v, CONTROLLER, v) for name in ("X", "Xdot", "F") for v in _vec(name, axes)]
+    suffix = "_meas" if measured else ""
+    out = [(PLANT, m, CONTROLLER, v) for name in ("X", "Xdot", "F")
+           for m, v in zip(_vec(f"{name}{suffix}", axes), _vec(name, axes))]
     out += [(CONTROLLER, v, PLANT, v) for v in _vec("T", axes)]
     return out
 
@@ -155,7 +162,7 @@ def system_structure_xml(scenario: Scenario, controller_md, plant_md,
                                "resources/controller.ssv"))
     elements.append(_component(PLANT, plant_source, plant_md, "resources/plant.ssv"))
     conns = SubElement(system, _q("ssd", "Connections"))
-    for a, ac, b, bc in connections(scenario.n):
+    for a, ac, b, bc in connections(scenario.n, measured=scenario.plant == "scara"):
         SubElement(conns, _q("ssd", "Connection"), startElement=a, startConnector=ac,
                    endElement=b, endConnector=bc)
     units = _fmu_units(controller_md)

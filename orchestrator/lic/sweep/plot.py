@@ -29,11 +29,17 @@ KEY_UNITS = {
     "robot.m1": "kg", "robot.m2": "kg", "robot.m3": "kg", "robot.a2": "m", "robot.a3": "m",
     "robot.gravity": "m/s²", "robot.viscous_friction": ("N s/m", "N m s/rad"),
     "robot.coulomb_friction": ("N", "N m"), "robot.coulomb_velocity": "m/s",
-    "robot.substeps": "RK4 steps per sample", "robot.tolerance": ("m", "rad"),
+    "robot.substeps": "sub-steps per sample", "robot.tolerance": ("m", "rad"),
     "environment.contact_stiffness": "N/m", "environment.contact_height": "m",
     "environment.contact_height_variation": "m", "environment.contact_damping": "N s/m",
     "noise.position_std": ("m", "rad"), "noise.velocity_std": ("m/s", "rad/s"),
     "noise.force_std": "N",
+    "controller.q_cutoff": "Hz", "controller.q_order": "-",
+    "sensors.position_resolution": ("m", "rad"), "sensors.encoder_pulses_per_revolution": "-",
+    "sensors.encoder_quadrature": "-", "sensors.encoder_gear_ratio": "-",
+    "sensors.velocity_cutoff": "Hz", "sensors.force_bias": ("N", "N m"),
+    "sensors.force_noise_std": ("N", "N m"), "sensors.force_cutoff": "Hz",
+    "sensors.force_measured": "",
 }
 """Units of the scenario keys (docs/scenario.md); a pair is (z1, θ2 and θ3); "" for none."""
 
