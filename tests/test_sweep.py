@@ -207,6 +207,22 @@ def test_divergence_stops_a_run_and_is_recorded(client, fmu_dir, tmp_path):
     assert result.table["error"].str.contains("divergence_bound").all()
 
 
+def test_a_kept_run_stopped_for_divergence_is_an_aborted_finished_folder(client, fmu_dir, tmp_path):
+    """The run a sweep stops early is not left looking live or killed ("running", a lock,
+    per-trial files): its folder says aborted, diverged, why, and is consolidated."""
+    from lic.results import read_summary
+    spec = tiny_spec({"grid": {"controller.beta[1]": [1.0]}}, divergence_bound=1e-3)
+    result = sweep.run_sweep(spec, tmp_path, client=client, build_dir=fmu_dir, progress=False,
+                             keep_runs=True)
+    run_dir = tmp_path / "runs" / result.table["run_id"][0]
+    summary = read_summary(run_dir)
+    assert summary["status"] == "aborted", summary["status"]
+    assert summary["aborted"]["kind"] == "diverged" and summary["aborted"]["trial"] == 0
+    assert "divergence_bound" in summary["aborted"]["reason"]
+    assert summary["aborted"]["committed_trials"] == 1       # the recorded trial was committed
+    assert not (run_dir / "trials").exists() and not list(run_dir.glob("*.lock"))
+
+
 def test_a_killed_worker_is_recorded_and_the_rest_complete(fmu_dir, tmp_path):
     spec = tiny_spec({"grid": {"controller.beta[1]": [1.0, 1.2, 1.5]}})
     victim = sweep.plan_runs(spec)[1].run_id

@@ -39,6 +39,24 @@ ENGINES = tuple(_ENGINE_CLASSES)
 """The engine names: ``("fmu", "in-process")``."""
 
 
+class StopRun(Exception):
+    """Raised by an ``on_trial`` callback to end the run after the trial just recorded: the
+    run finishes as a stopped one (``result.failure``; ``summary.json``'s ``status`` is
+    ``"aborted"`` with ``kind`` and ``reason``; the folder consolidated, its lock released).
+
+    Parameters
+    ----------
+    reason : str
+        Why, in one line.
+    kind : str
+        ``"diverged"`` (default) or another word for the summary's ``aborted.kind``.
+    """
+
+    def __init__(self, reason: str, kind: str = "diverged"):
+        super().__init__(reason)
+        self.reason, self.kind = reason, kind
+
+
 @dataclass
 class ExperimentResult:
     """What a learning run produced.
@@ -106,7 +124,9 @@ class RunOptions:
     controller_name : str, optional
         Instance name of the controller (its memory key); default: unique per run.
     on_trial : callable, optional
-        Called as ``on_trial(record, metrics)`` after every trial.
+        Called as ``on_trial(record, metrics)`` after every trial (recorded and committed);
+        it may raise :class:`StopRun` to end the run there (``summary.json``: ``aborted``
+        with its reason; e.g. a sweep's divergence criterion).
     on_start : callable, optional
         Called as ``on_start(run)`` (the :class:`LearningRun`) once the run is prepared
         (folder and memory file checked and locked), before the first trial.
@@ -438,7 +458,12 @@ def run_scenario(scenario: Scenario, options: RunOptions | None = None,
                         trial = run.run_trial(k)
                         if trial is None:
                             break
-                        run.record(*trial)
+                        try:
+                            run.record(*trial)
+                        except StopRun as stop:      # the trial is recorded and committed
+                            run.failure = {"trial": int(trial[0].trial), "kind": stop.kind,
+                                           "reason": stop.reason}
+                            break
                 committed = run.committed()
             except RunInterrupted as exc:
                 with run.interrupts.hold(raise_pending=False):

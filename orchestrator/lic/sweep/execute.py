@@ -56,10 +56,6 @@ def worker_fmus(shared_dir=None) -> Path:
         return _WORKER_FMUS[key]
 
 
-class _Diverged(Exception):
-    """Raised from the per-trial callback to stop a diverged run early."""
-
-
 def execute_run(run: PlannedRun, options: dict) -> dict:
     """Run one planned run and return its table row (never raises for a failing run).
 
@@ -73,7 +69,7 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
     """
     from lic_controller.memory import default_store
 
-    from ..experiment import run_scenario
+    from ..experiment import StopRun, run_scenario
 
     start = time.perf_counter()
     row = {"run_id": run.run_id, "index": run.index, "status": "ok", "error": "",
@@ -87,8 +83,8 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
         w = np.asarray(metrics["rms_impedance_error"], dtype=float)
         rms.append(w)
         if not np.all(np.isfinite(w)) or np.any(w > bound):
-            raise _Diverged(f"diverged at trial {metrics['trial']}: RMS impedance error "
-                            f"{w.tolist()} is not finite or exceeds divergence_bound = {bound:g}")
+            raise StopRun(f"RMS impedance error {w.tolist()} is not finite or exceeds "
+                          f"divergence_bound = {bound:g}")   # the run's folder: aborted
 
     scenario = None
     try:
@@ -108,8 +104,6 @@ def execute_run(run: PlannedRun, options: dict) -> dict:
             diverged = kind == "diverged" or "finite" in reason.lower()
             row.update(status="diverged" if diverged else "error",
                        error=f"{kind} at trial {failure.get('trial')}: {reason}")
-    except _Diverged as exc:
-        row.update(status="diverged", error=str(exc))
     except Exception as exc:  # noqa: BLE001 - every failure becomes a row
         message = one_line(f"{type(exc).__name__}: {exc}")
         diverged = "finite" in message.lower() and bool(rms)
