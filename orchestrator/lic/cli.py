@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     Called with ``argv=None`` it is the process's entry point (the ``lic`` script): a run that
     has written its files keeps SIGINT/SIGTERM pending until the process exits. Called with
     an argument list (from Python, e.g. a test), the caller's signal mask is given back."""
-    from .commands.run import restore_signal_mask
+    from .engines import restore_signal_mask
     try:
         return _main(argv)
     finally:

@@ -166,6 +166,29 @@ class SafeInterrupts:
         self._raise(signum)
 
 
+def hold_signals_to_exit() -> None:
+    """A run is over and its files are complete: from here to the process's exit SIGINT and
+    SIGTERM stay pending (then die with it), so a signal in these last moments neither turns
+    a finished run into an "interrupted" one nor kills the process with the signal's status
+    while the interpreter shuts down (when Python has put the default handlers back).
+    :func:`restore_signal_mask` undoes it for a caller that goes on (``lic.cli.main(argv)``)."""
+    global _mask_before_hold
+    if threading.current_thread() is threading.main_thread() and _mask_before_hold is None:
+        _mask_before_hold = signal.pthread_sigmask(signal.SIG_BLOCK,
+                                                   {signal.SIGINT, signal.SIGTERM})
+
+
+_mask_before_hold = None
+
+
+def restore_signal_mask() -> None:
+    """Undo :func:`hold_signals_to_exit`: the signal mask as it was before."""
+    global _mask_before_hold
+    if _mask_before_hold is not None and threading.current_thread() is threading.main_thread():
+        signal.pthread_sigmask(signal.SIG_SETMASK, _mask_before_hold)
+        _mask_before_hold = None
+
+
 class TrialStopped(Exception):
     """A trial was stopped and not committed; ``cause`` is the engine's error."""
 

@@ -111,28 +111,6 @@ def run(args) -> int:
             signal.signal(signal.SIGTERM, previous)
 
 
-def _hold_signals_to_exit() -> None:
-    """The run is over and its files are complete: from here to the process's exit SIGINT and
-    SIGTERM stay pending (then die with it), so a signal in these last moments neither turns
-    a finished run into an "interrupted" one nor kills the process with the signal's status
-    while the interpreter shuts down (when Python has put the default handlers back)."""
-    global _mask_before_hold
-    if threading_main() and _mask_before_hold is None:
-        _mask_before_hold = signal.pthread_sigmask(signal.SIG_BLOCK,
-                                                   {signal.SIGINT, signal.SIGTERM})
-
-
-_mask_before_hold = None
-
-
-def restore_signal_mask() -> None:
-    """Undo :func:`_hold_signals_to_exit` (for a caller that goes on: ``lic.cli.main(argv)``)."""
-    global _mask_before_hold
-    if _mask_before_hold is not None and threading_main():
-        signal.pthread_sigmask(signal.SIG_SETMASK, _mask_before_hold)
-        _mask_before_hold = None
-
-
 def threading_main() -> bool:
     import threading
     return threading.current_thread() is threading.main_thread()
@@ -144,7 +122,7 @@ def _on_trial(record, metrics):
 
 
 def _resume(args) -> int:
-    from lic.engines import RunInterrupted
+    from lic.engines import RunInterrupted, hold_signals_to_exit
     from lic.experiment import resume_run
 
     clash = [flag for flag, given in (("--config", args.config), ("--trials", args.trials),
@@ -172,7 +150,7 @@ def _resume(args) -> int:
     except RunInterrupted as exc:
         exc.out_dir = args.resume
         raise
-    _hold_signals_to_exit()
+    hold_signals_to_exit()
     if result.extra.get("finished"):
         n = len(result.metrics)
         print(f"the run in {args.resume} is finished ({n} of "
@@ -188,7 +166,7 @@ def _resume(args) -> int:
 
 
 def _new_run(args) -> int:
-    from lic.engines import RunInterrupted
+    from lic.engines import RunInterrupted, hold_signals_to_exit
     from lic.experiment import run_scenario
     from lic.scenario import load_scenario, read_toml
 
@@ -240,7 +218,7 @@ def _new_run(args) -> int:
     except RunInterrupted as exc:
         exc.out_dir = out
         raise
-    _hold_signals_to_exit()
+    hold_signals_to_exit()
     return report(result, memory_file)
 
 
