@@ -481,6 +481,8 @@ static int resolve_python(void *h)
     SYM(True, "_Py_TrueStruct");
     SYM(False, "_Py_FalseStruct");
 #undef SYM
+    *(void **)(&P.SetProgramName) = dlsym(h, "Py_SetProgramName");
+    *(void **)(&P.DecodeLocale) = dlsym(h, "Py_DecodeLocale");
     return 0;
 }
 
@@ -639,6 +641,17 @@ static int try_candidate(candidate_t *c, const build_config_t *b)
     }
     setenv("PYTHONHOME", home, 1);
     if (c->venv[0] && !c->system_site) setenv("PYTHONNOUSERSITE", "1", 1);
+    /* The interpreter's own path as its program name: otherwise Python looks "python3" up on
+     * the host's PATH, and a virtualenv activated in the host's shell would lend the FMU its
+     * site-packages (sys.executable in it, its pyvenv.cfg read by site). A venv candidate is
+     * configured by the bridge (configure_interpreter), so the base interpreter is named. */
+    static wchar_t *program;
+    if (P.SetProgramName && P.DecodeLocale && !program) {
+        snprintf(path, sizeof path, "%s/bin/python%s", home, mm);
+        if (!is_file(path)) snprintf(path, sizeof path, "%s/bin/python3", home);
+        program = P.DecodeLocale(path, NULL);
+        if (program) P.SetProgramName(program);
+    }
     P.InitializeEx(0); /* 0: leave the host's signal handlers alone */
     for (int i = 0; i < 2; i++) {
         if (saved[i]) {

@@ -13,6 +13,8 @@
 
 #include <stddef.h>
 
+#include <wchar.h>
+
 typedef void *PyObj;
 typedef ptrdiff_t lic_ssize_t;
 
@@ -20,6 +22,8 @@ typedef ptrdiff_t lic_ssize_t;
 typedef struct {
     int (*IsInitialized)(void);
     void (*InitializeEx)(int);
+    void (*SetProgramName)(const wchar_t *);          /* optional (deprecated since 3.11) */
+    wchar_t *(*DecodeLocale)(const char *, size_t *); /* optional */
     const char *(*GetVersion)(void);
     void *(*EvalSaveThread)(void);
     int (*GILStateEnsure)(void);

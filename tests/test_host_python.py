@@ -78,6 +78,22 @@ def test_a_venv_without_numpy_does_not_borrow_the_bases(c_host, controller_dir, 
     assert f"LIC_FMU_PYTHON_LIBRARY={venv}" in proc.stdout and "How to fix" in proc.stdout
 
 
+def test_a_virtualenv_activated_in_the_hosts_shell_lends_nothing(c_host, controller_dir,
+                                                                 controller_md, base_has_numpy,
+                                                                 tmp_path):
+    """A C host started from a shell whose PATH begins with another venv's bin/ (one with
+    numpy: this test's own): the named venv without numpy is still refused, and the layer's
+    Python does not take that venv's site-packages or its python3 as sys.executable."""
+    venv = make_venv(tmp_path / "no-numpy")
+    path = f"{Path(sys.prefix) / 'bin'}{os.pathsep}{os.environ.get('PATH', '')}"
+    proc = run_host(c_host, controller_dir, controller_md,
+                    env=_clean_env(LIC_FMU_PYTHON_LIBRARY=str(venv), PATH=path,
+                                   VIRTUAL_ENV=sys.prefix, FMI2_HOST_LOGGING="1"))
+    assert proc.returncode == 2, proc.stdout + proc.stderr          # fmi2Instantiate: NULL
+    assert "cannot import: numpy (ModuleNotFoundError" in proc.stdout
+    assert str(VENV_SITE) not in proc.stdout and f"executable {sys.prefix}" not in proc.stdout
+
+
 def test_a_venv_with_the_system_site_packages_puts_its_own_first(c_host, controller_dir, controller_md,
                                                                  base_has_numpy, tmp_path):
     venv = make_venv(tmp_path / "with-system", system_site=True)
