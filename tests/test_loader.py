@@ -122,7 +122,7 @@ def host_trials(stdout):
 
 
 # -- the FMUs carry the native layer ----------------------------------------------------------
-@pytest.mark.parametrize("role, requires", [("controller", ["numpy"]), ("plant", [])])
+@pytest.mark.parametrize("role, requires", [("controller", ["numpy"]), ("plant", ["numpy"])])
 def test_fmus_carry_the_native_layer_and_the_build_interpreter(fmus, role, requires):
     """The platform binary is our library (no pythonfmu C++ library in the FMU: it is never
     loaded where the layer is); the build record names the build interpreter and its venv."""
