@@ -15,7 +15,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from lic.cli import main
 from lic.experiment import run_scenario
-from lic.master import plant_parameters
+from lic.master import _log_router, plant_parameters
 from lic.scenario import default_scenario, load_scenario
 from lic.ssp import connections
 from lic_controller.parameters import ParameterError
@@ -87,7 +87,11 @@ class _Plant:
         self.types = {v.name: v.type for v in self.md.modelVariables}
         self.s = FMU2Slave(guid=self.md.guid, unzipDirectory=extract(path),
                            modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
-        self.s.instantiate()
+        # fmpy's logger proxy calls the Python logger registered last in the process (the
+        # master's router, once any co-simulation ran): route this instance's messages there
+        router = _log_router()
+        self.messages = router.sinks[name] = []
+        self.s.instantiate(callbacks=router.callbacks)
         self.started = False
 
     def start(self, params: dict):
@@ -215,14 +219,14 @@ def test_a_host_that_resets_the_plant_gets_every_trial_its_own_draws(fmus):
     ("sensor_force_noise_std[1]", -1.0, "sensor_force_noise_std"),
     ("sensor_seed", -5, "sensor_seed"),
 ])
-def test_the_plant_fmu_refuses_bad_sensor_parameters_by_name(fmus, name, value, text, capfd):
+def test_the_plant_fmu_refuses_bad_sensor_parameters_by_name(fmus, name, value, text):
     p = _Plant(fmus, f"meas-bad-{text}")
     params = plant_parameters(_scenario(), -0.02, 0)
     params[name] = value
     try:
         with pytest.raises(FMICallException, match="fmi2ExitInitializationMode"):
             p.start(params)
-        logged = capfd.readouterr().out
+        logged = "\n".join(p.messages)
         assert f"parameter '{text}'" in logged and "allowed" in logged, logged
     finally:
         p.close()
