@@ -1,0 +1,23 @@
+"""The floor's controller: an FMU with the controller FMU's step variables and no model.
+
+Inputs ``X, Xdot, F``, outputs ``T, z, m`` (``[1..3]`` each), the names the master exchanges;
+``do_step`` returns at once. See ``BarePlant.py``.
+"""
+from pythonfmu import Fmi2Slave
+
+import bare_common
+from bare_common import declare
+
+
+class BareController(Fmi2Slave):
+    """No arithmetic: the FMI calls' own cost."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        declare(self, inputs=("X", "Xdot", "F"), outputs=("T", "z", "m"))
+
+    get_real = bare_common.get_real
+    set_real = bare_common.set_real
+
+    def do_step(self, current_time, step_size):
+        return True
