@@ -10,6 +10,10 @@ Per sample ``j`` (inputs measured at ``t_j``, output held over ``[t_j, t_{j+1})`
    the Q-filter over the whole trial, if ``q_cutoff > 0``) gives ``m_{k+1}``, which is committed to the :class:`~lic_controller.memory.MemoryStore` (and its
    file). A trial that does not reach its last sample commits nothing.
 
+The arithmetic of a sample (steps 1 to 4 and the checks below) is the kernel of
+:mod:`lic_controller.step_kernel`, written once and run compiled (:mod:`lic_controller.native`)
+or as Python; the sample's inputs, outputs and the state ``y`` live in its buffer.
+
 Faults. A non-finite input (``X, Ẋ, F, X_d, Ẋ_d``), a non-finite result, or a position error
 past the divergence bound (:class:`~lic_controller.parameters.SafetyLimits`) aborts the
 trial: :meth:`LearningImpedanceController.step` raises :class:`SignalError` (or
@@ -21,17 +25,18 @@ was are counted (``saturated_samples``).
 """
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from .law import compensator_discretization, compensator_gains
 from .learning import learning_update
 from .memory import LearnedProfile, MemoryFileError, MemoryStore, default_store, gains_record
+from .native import Kernel, default_kernel
 from .parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance, TrialGrid,
                          check_configuration)
 from .qfilter import QFilter
 from .reference import ReferenceTrajectory
+from . import step_kernel
 
 
 class SignalError(ValueError):
@@ -67,6 +72,29 @@ def _listed(v) -> list:
     return [float(x) for x in v]
 
 
+def _block(name: str, doc: str):
+    """A property: block ``name`` of the kernel's buffer as an ndarray of shape (n,) (a copy)."""
+    def get(self):
+        o = self._at[name]
+        return np.array(self._buf[o:o + self.n].tolist())
+
+    def set_(self, values):
+        o, n = self._at[name], self.n
+        values = np.asarray(values, dtype=float).reshape(n).tolist()
+        self._buf[o:o + n] = step_kernel.array.array("d", values)
+    return property(get, set_, doc=doc)
+
+
+def _header(index: int, kind, doc: str):
+    """A property: ``buf[index]`` of the kernel's buffer as ``kind``."""
+    def get(self):
+        return kind(self._buf[index])
+
+    def set_(self, value):
+        self._buf[index] = float(value)
+    return property(get, set_, doc=doc)
+
+
 class LearningImpedanceController:
     """The controller of (13)-(16) with learned feedforward ``m_k``.
 
@@ -97,13 +125,29 @@ class LearningImpedanceController:
         Go on from a profile learned with other gains or another Q-filter (the record of
         :meth:`LearningGains.record`) with a warning; otherwise such a profile is refused
         with :class:`~lic_controller.memory.MemoryFileError` naming what differs.
+    buffer : array.array, optional
+        The kernel's buffer (``array.array("d")`` of
+        :func:`~lic_controller.step_kernel.buffer_size` entries): where the inputs of
+        :meth:`step_in_place` are written and its outputs read (the FMU shares it with its
+        FMI layer). Default: a buffer of its own.
+    kernel : Kernel, optional
+        The backend of the kernel (default :func:`~lic_controller.native.default_kernel`).
     """
+
+    y = _block("y", "Compensator state ``y`` of (16), shape (n,).")
+    T = _block("T", "Output ``T`` (13) of the last sample, shape (n,).")
+    z = _block("z", "Intermediate error ``z`` (15) of the last sample, shape (n,).")
+    m = _block("m", "Feedforward ``m_k[j]`` (14) used in the last sample, shape (n,).")
+    sample = _header(1, int, "The sample ``j`` computed next (0 at the start of a trial).")
+    saturated = _header(4, bool, "Whether the last sample's ``T`` was saturated.")
+    saturated_samples = _header(5, int, "Samples of this trial whose ``T`` was saturated.")
 
     def __init__(self, target: TargetImpedance, gains: LearningGains, grid: TrialGrid,
                  reference: ReferenceTrajectory | None = None, learning: bool = True,
                  key: str = "controller", store: MemoryStore | None = None,
                  memory_file: str = "", limits: SafetyLimits | None = None,
-                 fresh_start: bool = False, accept_other_gains: bool = False):
+                 fresh_start: bool = False, accept_other_gains: bool = False,
+                 buffer=None, kernel: Kernel | None = None):
         if target.n != gains.n:
             raise ValueError(f"target impedance has {target.n} joints but gains have {gains.n}")
         limits = SafetyLimits.none(target.n) if limits is None else limits
@@ -132,9 +176,11 @@ class LearningImpedanceController:
                          if gains.filters_update else None)
         if reference is not None:
             xd, xd_dot, _ = reference.sample(grid.times())
-            self._xd, self._xd_dot = xd, xd_dot
+            self._xd, self._xd_dot = (np.ascontiguousarray(v, dtype=float) for v in (xd, xd_dot))
         else:
             self._xd = self._xd_dot = None
+        self._kernel = default_kernel() if kernel is None else kernel
+        self._setup_buffer(buffer)
         self.moved_memory_file = None
         if fresh_start and not self.store.started_fresh(key, self.memory_file):
             self.moved_memory_file = self.store.start_fresh(key, self.memory_file)
@@ -165,19 +211,76 @@ class LearningImpedanceController:
                                  f"(accept_other_gains)")
         return profile
 
+    # -- the kernel's buffer -------------------------------------------------------------
+    def _setup_buffer(self, buffer) -> None:
+        """The buffer with the sizes and gains of this controller (its inputs kept)."""
+        n = self.n
+        size = step_kernel.buffer_size(n)
+        if buffer is None:
+            buffer = step_kernel.new_buffer(n)
+        elif getattr(buffer, "typecode", None) != "d" or len(buffer) != size:
+            raise ValueError(f"buffer must be an array.array('d') of {size} entries for {n} joints")
+        self._buf = buffer
+        self._at = {name: step_kernel.offset(name, n) for name in step_kernel.BLOCKS}
+        buffer[0], buffer[2] = n, self.grid.samples
+        buffer[3] = n if self._xd is not None else 0   # the reference's row stride
+        unbounded = np.full(n, np.inf)
+        for name, values in (("a", self.gains.a), ("k1", self.gains.k1), ("phi", self.phi),
+                             ("glp", self._glp), ("glv", self._glv), ("glr", self._glr),
+                             ("e_max", unbounded if self._e_max is None else self._e_max),
+                             ("t_max", unbounded if self._t_max is None else self._t_max)):
+            o = self._at[name]
+            buffer[o:o + n] = step_kernel.array.array("d", np.asarray(values, dtype=float).tolist())
+        self._samples = float(self.grid.samples)
+
+    def _bind(self) -> None:
+        """Point the kernel at the reference, the profile in use and this trial's record."""
+        if self._xd is not None:
+            xd, xd_dot = self._xd, self._xd_dot
+        else:   # the inputs X_d, Xdot_d in the buffer (row stride 0)
+            view = memoryview(self._buf)
+            xd, xd_dot = (view[self._at[b]:self._at[b] + self.n] for b in ("X_d", "Xdot_d"))
+        mk = np.ascontiguousarray(self.profile.feedforward, dtype=float)
+        self._bound = (xd, xd_dot, mk, self._z_record)   # kept alive while the kernel uses them
+        self._step_arrays = self._kernel.arrays(self._buf, *self._bound)
+        self._step_function = self._kernel.function
+
+    @property
+    def z_record(self) -> np.ndarray:
+        """``z_k`` of this trial, shape (N, n): row ``j`` written by sample ``j``."""
+        return self._z_record
+
+    @z_record.setter
+    def z_record(self, values) -> None:
+        self._z_record = np.array(values, dtype=float, order="C")
+        if hasattr(self, "_step_arrays"):
+            self._bind()
+
+    @property
+    def buffer(self):
+        """The kernel's buffer (inputs and outputs of :meth:`step_in_place` at
+        :func:`~lic_controller.step_kernel.offset` of their block)."""
+        return self._buf
+
+    @property
+    def kernel(self) -> Kernel:
+        """The backend the kernel runs on."""
+        return self._kernel
+
     # -- trial bookkeeping ----------------------------------------------------------------
     def start_trial(self) -> None:
         """Start a trial from ``y = 0`` with the committed profile of this key."""
         self.y = np.zeros(self.n)
         self.sample = 0
-        self.z_record = np.zeros((self.grid.samples, self.n))
+        self._z_record = np.zeros((self.grid.samples, self.n))
         self.completed = False
         self.T = np.zeros(self.n)
         self.z = np.zeros(self.n)
-        self.m = self.profile.feedforward[0].copy()
+        self.m = self.profile.feedforward[0]
         self.fault: str | None = None
         self.saturated_samples = 0
         self.saturated = False
+        self._bind()
 
     @property
     def trial_index(self) -> int:
@@ -207,78 +310,80 @@ class LearningImpedanceController:
         (T, z, m) : tuple of ndarray, shape (n,)
             Torque/force (13), intermediate error (15) and the feedforward in use.
         """
+        T, z, m = self.step_lists(x, x_dot, force, x_desired, x_desired_dot)
+        return np.array(T), np.array(z), np.array(m)
+
+    def step_lists(self, x, x_dot, force, x_desired=None, x_desired_dot=None):
+        """:meth:`step` with ``(T, z, m)`` as lists of floats (no ndarrays: a loop's hot path)."""
         if self.fault is not None:
             raise TrialAborted(f"the trial was stopped ({self.fault}); nothing of it is learned; "
                                f"start the next trial (fmi2Reset)")
-        j = self.sample
-        if self._xd is not None:
-            xd, xd_dot = self.desired(j)
-        else:
+        n, at = self.n, self._at
+        if not len(x) == len(x_dot) == len(force) == n:
+            raise ValueError(f"X, Xdot, F, X_d, Xdot_d must have {n} entries each")
+        put = self._put
+        put(at["X"], x)
+        put(at["Xdot"], x_dot)
+        put(at["F"], force)
+        if self._xd is None:
             if x_desired is None or x_desired_dot is None:
                 raise ValueError("x_desired and x_desired_dot are needed without a built-in reference")
-            xd = np.asarray(x_desired, dtype=float)
-            xd_dot = np.asarray(x_desired_dot, dtype=float)
-        # scalar arithmetic on lists (unrolled for three joints): for a few joints several
-        # times faster than numpy's per-call cost, with the same floating-point operations
-        # in the same order, so the results are identical
-        xd, xd_dot = xd.tolist(), xd_dot.tolist()
-        n = self.n
-        if not len(x) == len(x_dot) == len(force) == len(xd) == len(xd_dot) == n:
-            raise ValueError(f"X, Xdot, F, X_d, Xdot_d must have {n} entries each")
-        if not math.isfinite(sum(x) + sum(x_dot) + sum(force) + sum(xd) + sum(xd_dot)):
-            self._abort(SignalError, f"non-finite input at sample {j}: X={_listed(x)}, "
-                        f"Xdot={_listed(x_dot)}, F={_listed(force)}, X_d={_listed(xd)}, "
-                        f"Xdot_d={_listed(xd_dot)}")
-        if n == 3:
-            e = [xd[0] - x[0], xd[1] - x[1], xd[2] - x[2]]
-            e_dot = [xd_dot[0] - x_dot[0], xd_dot[1] - x_dot[1], xd_dot[2] - x_dot[2]]
+            if not len(x_desired) == len(x_desired_dot) == n:
+                raise ValueError(f"X, Xdot, F, X_d, Xdot_d must have {n} entries each")
+            put(at["X_d"], x_desired)
+            put(at["Xdot_d"], x_desired_dot)
+        self.step_in_place()
+        buf, t, z, m = self._buf, at["T"], at["z"], at["m"]
+        return buf[t:t + n].tolist(), buf[z:z + n].tolist(), buf[m:m + n].tolist()
+
+    def _put(self, o: int, values) -> None:
+        """``values`` (n numbers) into the buffer from index ``o`` on."""
+        buf = self._buf
+        if self.n == 3:
+            buf[o], buf[o + 1], buf[o + 2] = values
         else:
+            for i, v in enumerate(values):
+                buf[o + i] = v
+
+    def step_in_place(self) -> None:
+        """:meth:`step` on the inputs in :attr:`buffer`; the outputs ``T, z, m`` go there.
+
+        The inputs ``X, Ẋ, F`` (and ``X_d, Ẋ_d`` without a built-in reference) are the
+        blocks of :data:`~lic_controller.step_kernel.BLOCKS` of the same names, as are the
+        outputs; the FMU's FMI layer writes and reads them there. Raises as :meth:`step`.
+        """
+        if self.fault is not None:
+            raise TrialAborted(f"the trial was stopped ({self.fault}); nothing of it is learned; "
+                               f"start the next trial (fmi2Reset)")
+        code = self._step_function(self._step_arrays)
+        if code:
+            self._refuse(code)
+        if self._buf[1] == self._samples:
+            self._complete_trial()
+
+    def _refuse(self, code: int):
+        """Stop the trial for what the kernel found (``code``) in sample ``j``."""
+        j, n, buf, at = self.sample, self.n, self._buf, self._at
+
+        def block(name):
+            return buf[at[name]:at[name] + n].tolist()
+
+        x = block("X")
+        if self._xd is not None:
+            xd, xd_dot = (v.tolist() for v in self.desired(j))
+        else:
+            xd, xd_dot = block("X_d"), block("Xdot_d")
+        if code == step_kernel.NONFINITE_INPUT:
+            self._abort(SignalError, f"non-finite input at sample {j}: X={x}, "
+                        f"Xdot={block('Xdot')}, F={block('F')}, X_d={xd}, Xdot_d={xd_dot}")
+        if code == step_kernel.DIVERGED:
             e = [a - b for a, b in zip(xd, x)]
-            e_dot = [a - b for a, b in zip(xd_dot, x_dot)]
-        if self._e_max is not None and np.any(np.abs(e) > self._e_max):
             i = int(np.argmax(np.abs(e) - self._e_max))
             self._abort(DivergenceError, f"diverged at sample {j}: position error e[{i + 1}] = "
                         f"{float(e[i])!r} exceeds divergence_bound[{i + 1}] = "
                         f"{float(self._e_max[i])!r}")
-        gains = self.__dict__.get("_step_gains")
-        if gains is None:
-            gains = self._step_gains = [np.asarray(v, dtype=float).tolist() for v in (
-                self.gains.a, self.gains.k1, self.phi, self._glp, self._glv, self._glr)]
-        a, k1, phi, glp, glv, glr = gains
-        yo = self.y.tolist()
-        samples = self.grid.samples
-        m = self.profile.feedforward[j if j < samples else samples - 1]
-        mo = m.tolist()
-        if n == 3:
-            z = [a[0] * e[0] + e_dot[0] + yo[0], a[1] * e[1] + e_dot[1] + yo[1],
-                 a[2] * e[2] + e_dot[2] + yo[2]]                                        # (15)
-            T = [k1[0] * z[0] + mo[0], k1[1] * z[1] + mo[1], k1[2] * z[2] + mo[2]]    # (13), (22)
-            y = [phi[0] * yo[0] + glp[0] * e[0] + glv[0] * e_dot[0] + glr[0] * force[0],
-                 phi[1] * yo[1] + glp[1] * e[1] + glv[1] * e_dot[1] + glr[1] * force[1],
-                 phi[2] * yo[2] + glp[2] * e[2] + glv[2] * e_dot[2] + glr[2] * force[2]]  # (16)
-        else:
-            z = [ai * ei + edi + yi for ai, ei, edi, yi in zip(a, e, e_dot, yo)]
-            T = [ki * zi + mi for ki, zi, mi in zip(k1, z, mo)]
-            y = [p * yi + gp * ei + gv * edi + gr * fi for p, yi, gp, ei, gv, edi, gr, fi
-                 in zip(phi, yo, glp, e, glv, e_dot, glr, force)]
-        if not math.isfinite(sum(T) + sum(y)):
-            self._abort(SignalError, f"non-finite output at sample {j} (T = {_listed(T)}): "
-                        f"the inputs are too large")
-        T, z, y = np.array(T), np.array(z), np.array(y)
-        if self._t_max is not None:
-            limited = np.clip(T, -self._t_max, self._t_max)
-            self.saturated = bool(np.any(limited != T))
-            if self.saturated:
-                self.saturated_samples += 1
-                T = limited
-        self.y = y
-        if j < samples:
-            self.z_record[j] = z
-        self.T, self.z, self.m = T, z, m
-        self.sample = j + 1
-        if self.sample == samples:
-            self._complete_trial()
-        return T, z, m
+        self._abort(SignalError, f"non-finite output at sample {j} (T = {block('T_new')}): "
+                    f"the inputs are too large")
 
     def _abort(self, kind, message: str):
         """Stop the trial: nothing of it is committed; raise ``kind(message)``."""
@@ -382,3 +487,4 @@ class LearningImpedanceController:
         self.fault = state.get("fault")
         self.saturated_samples = int(state.get("saturated_samples", 0))
         self.saturated = bool(state.get("saturated", False))
+        self._bind()

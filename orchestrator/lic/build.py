@@ -35,7 +35,7 @@ class FmuSource:
 
 CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
                        (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common"),
-                       ROOT / "fmu_src" / "documentation")
+                       ROOT / "fmu_src" / "documentation", native="lic_controller.native")
 PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                   (ROOT / "plant" / "scara_plant", ROOT / "plant" / "sensor_models",
                    ROOT / "fmu_common"),
