@@ -53,13 +53,13 @@ def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceContro
         mx, mxd, mf = sensors.measure(j, x, x_dot, force)
         if sensors.active:
             rec.X_meas[j], rec.Xdot_meas[j], rec.F_meas[j] = mx, mxd, mf
-        T, z, m = controller.step(mx, mxd, mf)
+        T, z, m = controller.step_lists(mx, mxd, mf)
         rec.T[j], rec.z[j], rec.m[j] = T, z, m
         # Gauss-Seidel: the torque of sample j acts over [t_j, t_j+1); Jacobi: both step on
         # the previous exchange, so the plant still holds T_{j-1}
         plant.set_torque(torque if jacobi else T)
-        rec.Xddot[j] = plant.acceleration
-        plant.step(h)
+        plant.step(h)                                  # its first stage is Xddot at t_j
+        rec.Xddot[j] = plant.acceleration_at_start
         torque = T
     rec.wall_time_s = time.perf_counter() - start
     rec.completed = controller.completed

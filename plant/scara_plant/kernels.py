@@ -8,15 +8,18 @@ small subset of Python (assignments, ``if``/``else``, ``for .. in range``, ``bre
 ``buf[k]``):
 
 ``acc(buf)``
-    ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf``.
+    ``q̈`` and ``f1`` at the state in ``buf`` with the torque in ``buf``; clears the flag
+    ``stale`` (``q̈`` in ``buf`` now belongs to the state and torque there).
 ``step_<method>(buf)``
     ``n`` sub-steps of ``h / n`` with the torque held (``n``, ``h`` in ``buf``), the first
-    stage's ``q̈`` taken from ``buf``; a sub-step that crosses the surface ``X_s`` is split
+    stage's ``q̈`` taken from ``buf`` -- computed first when ``stale`` is set, and kept in
+    ``buf`` as the acceleration at the start of the sample; a sub-step that crosses the surface ``X_s`` is split
     at the crossing (bisection, 40 halvings), so no stage straddles the kink of (6). For a
     method with an embedded error estimate and a tolerance ``> 0`` in ``buf``, the sample is
     taken again with twice the sub-steps while a sub-step's estimated local error (position,
     and ``h`` times velocity) is above the tolerance. Writes the new state and ``f1`` into
-    ``buf``; returns 1 when the new state is not finite (else 0).
+    ``buf`` and sets ``stale``; returns 1, leaving the state in ``buf`` as it was, when the
+    new state is not finite (else 0).
 
 :func:`python_source` is that source (run by :func:`python_kernels`); :func:`c_source`
 translates the same syntax tree into C, statement for statement, parenthesised as the tree
@@ -27,8 +30,8 @@ identical results where they call the same ``libm`` (``native.py`` compiles with
 ``buf`` is one array of doubles (:data:`LAYOUT`): the state and outputs, the torque, ``n``
 and ``h``, and from :data:`LAYOUT` ``["par"]`` on the parameters folded into the template's
 constants (:func:`parameter_vector`). One pointer is the whole interface of the compiled
-kernels, the cheapest call through ctypes. Indices 16 to 31 are free for more signals
-(sensor models, say).
+kernels, the cheapest call through ctypes. Index 31 is the flag ``stale``; indices 16 to 30
+are free for more signals (sensor models, say).
 """
 from __future__ import annotations
 
@@ -43,10 +46,11 @@ from .integrators import METHODS, Tableau
 from .parameters import EnvironmentParameters, ScaraParameters
 
 LAYOUT = {"q": 0, "qd": 3, "f1": 6, "qdd": 7, "tau": 10, "n": 13, "h": 14, "tol": 15,
-          "par": 32}
+          "stale": 31, "par": 32}
 """Index in ``buf`` of ``q = [z1, θ2, θ3]`` [m, rad], ``q̇`` (3 each), ``f1`` [N], ``q̈``,
 ``τ`` (3 each), the sub-steps ``n`` (a whole number), the sample ``h`` [s], the local error
-tolerance [m, rad] and the first of the parameters."""
+tolerance [m, rad], the flag ``stale`` (nonzero: ``q̈`` in ``buf`` does not belong to the
+state and torque there; whoever changes them sets it) and the first of the parameters."""
 PARAMETERS = ("mz", "mzg", "m3a3", "m3a2a3", "m22_0", "b1", "b2", "b3", "c1", "c2", "c3",
               "vc", "ks", "xs", "ds")
 """The constants from ``buf[LAYOUT["par"]]`` on, in order (see :func:`parameter_vector`)."""
@@ -210,6 +214,12 @@ def _step_source(t: Tableau) -> str:
     lines += _unpack_parameters()
     lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
     lines += [f"    n = int(buf[{LAYOUT['n']}])", f"    h = buf[{LAYOUT['h']}]"]
+    # the first stage of the sample: q̈ at the state and torque in buf, unless it is there
+    lines += [f"    if buf[{LAYOUT['stale']}] != 0.0:"]
+    lines += [f"        {name} = buf[{k}]" for k, name in enumerate(y) if name != "t2"]
+    lines += _acc("        ", "z", "zd", "t3", "t2d", "t3d", k1)
+    lines += [f"        buf[{LAYOUT['qdd'] + i}] = {name}" for i, name in enumerate(k1)]
+    lines += [f"        buf[{LAYOUT['stale']}] = 0.0"]
     if adaptive:
         lines += [f"    tol = buf[{LAYOUT['tol']}]", f"    for attempt in range({DOUBLINGS + 1}):",
                   f"{b}worst = 0.0"]
@@ -248,12 +258,12 @@ def _step_source(t: Tableau) -> str:
     lines += [f"{i1}{name} = {n}" for name, n in zip(y, new)]
     if adaptive:
         lines += [f"{b}if tol == 0.0 or worst <= tol:", f"{b}    break", f"{b}n = n * 2"]
+    # x - x == 0 is false for inf and NaN: 1 = the state would no longer be finite
+    lines += ["    if not (" + " and ".join(f"{v} - {v} == 0.0" for v in y) + "):",
+              "        return 1"]
     lines += [f"    buf[{k}] = {name}" for k, name in enumerate(y)]
     lines += _indent(CONTACT.format(z="z", zd="zd"), "    ")
-    lines += [f"    buf[{LAYOUT['f1']}] = fz",
-              # x - x == 0 is false for inf and NaN: 1 = the state is no longer finite
-              "    if not (" + " and ".join(f"{v} - {v} == 0.0" for v in y) + "):",
-              "        return 1", "    return 0"]
+    lines += [f"    buf[{LAYOUT['f1']}] = fz", f"    buf[{LAYOUT['stale']}] = 1.0", "    return 0"]
     return "\n".join(lines) + "\n"
 
 
@@ -264,7 +274,7 @@ def _acc_source() -> str:
     lines += [f"    u{i + 1} = buf[{LAYOUT['tau'] + i}]" for i in range(3)]
     lines += _acc("    ", "z", "zd", "t3", "t2d", "t3d", ("az", "a2", "a3"))
     lines += [f"    buf[{LAYOUT['qdd'] + i}] = {a}" for i, a in enumerate(("az", "a2", "a3"))]
-    lines += [f"    buf[{LAYOUT['f1']}] = fz", "    return 0"]
+    lines += [f"    buf[{LAYOUT['f1']}] = fz", f"    buf[{LAYOUT['stale']}] = 0.0", "    return 0"]
     return "\n".join(lines) + "\n"
 
 

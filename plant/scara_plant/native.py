@@ -73,9 +73,15 @@ class Kernels:
             the array itself (Python) or a ctypes array over its memory (native).
         """
         buf = array.array("d", bytes(8 * size))
+        return buf, self.argument(buf)
+
+    def argument(self, buf):
+        """What the kernels take for the buffer ``buf`` (an ``array.array("d")``): the array
+        itself (Python) or a ctypes array over its memory (native; ``buf`` cannot be resized
+        while it lives)."""
         if self.backend == "python":
-            return buf, buf
-        return buf, (ctypes.c_double * size).from_buffer(buf)
+            return buf
+        return (ctypes.c_double * len(buf)).from_buffer(buf)
 
     def __repr__(self):
         return f"Kernels({self.backend!r}{'' if self.path is None else f', {str(self.path)!r}'})"

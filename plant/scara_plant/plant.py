@@ -10,21 +10,24 @@ The arithmetic runs in the kernels generated from one template
 (:data:`~scara_plant.dynamics.ACCELERATION`, :mod:`scara_plant.kernels`): compiled C loaded
 with ctypes where ``lic build`` built the library (:mod:`scara_plant.native`), else the same
 kernels as Python; the two give identical results. The acceleration at a communication point
-(the output ``Ẍ``) is the first stage of the next sample and is computed once.
+(the output ``Ẍ``) is the first stage of the next sample and is computed once: by
+:attr:`ScaraPlant.acceleration` when it is asked for before the step, else by the step
+itself (:attr:`ScaraPlant.acceleration_at_start` afterwards) -- one kernel call a sample.
+
+The state, torque and outputs live in the kernels' buffer (:data:`scara_plant.kernels.LAYOUT`),
+which the plant FMU shares with its FMI layer (``buffer``); ``q``, ``qd``, ``force``, ``tau``
+read it.
 """
 from __future__ import annotations
 
-import struct
+import array
 
 from .kernels import BUFFER_SIZE, LAYOUT, parameter_vector
 from .native import Kernels, default_kernels
 from .parameters import EnvironmentParameters, ScaraParameters
 
-_Q, _QD, _F1, _QDD, _TAU, _N, _H, _TOL, _PAR = (
-    LAYOUT[k] for k in ("q", "qd", "f1", "qdd", "tau", "n", "h", "tol", "par"))
-_OUTPUTS = struct.Struct("7d").unpack_from   # q, q̇, f1 (LAYOUT: indices 0 .. 6)
-_QDD_AT = struct.Struct("3d").unpack_from
-assert (_Q, _QD, _F1) == (0, 3, 6)
+_Q, _QD, _F1, _QDD, _TAU, _N, _H, _TOL, _STALE, _PAR = (
+    LAYOUT[k] for k in ("q", "qd", "f1", "qdd", "tau", "n", "h", "tol", "stale", "par"))
 
 
 class PlantStateError(ArithmeticError):
@@ -43,6 +46,10 @@ class ScaraPlant:
     kernels : Kernels, optional
         Where the arithmetic runs (default :func:`~scara_plant.native.default_kernels`:
         the compiled library if built, else Python).
+    buffer : array.array, optional
+        The kernels' buffer to use (``array.array("d")`` of
+        :data:`~scara_plant.kernels.BUFFER_SIZE` entries; the plant FMU shares it with its
+        FMI layer); default: one of its own. :meth:`reset` fills it.
 
     Attributes
     ----------
@@ -55,16 +62,26 @@ class ScaraPlant:
     """
 
     def __init__(self, robot: ScaraParameters, environment: EnvironmentParameters,
-                 initial_position=(0.0, 2.017, 1.885), kernels: Kernels | None = None):
+                 initial_position=(0.0, 2.017, 1.885), kernels: Kernels | None = None,
+                 buffer=None):
         self.robot = robot
         self.environment = environment
         self.kernels = default_kernels() if kernels is None else kernels
+        if buffer is not None and (getattr(buffer, "typecode", None) != "d"
+                                   or len(buffer) != BUFFER_SIZE):
+            raise ValueError(f"buffer must be an array.array('d') of {BUFFER_SIZE} entries")
+        self._given = buffer
         self.reset(initial_position)
 
     def reset(self, initial_position) -> None:
         """Back to rest at ``initial_position`` with no torque."""
         k = self.kernels
-        self._buf, self._arg = buf, _ = k.buffer(BUFFER_SIZE)
+        if self._given is None:
+            self._buf, self._arg = buf, _ = k.buffer(BUFFER_SIZE)
+        else:
+            buf = self._buf = self._given
+            buf[:] = array.array("d", bytes(8 * BUFFER_SIZE))   # zeros
+            self._arg = k.argument(buf)
         for i, v in enumerate(parameter_vector(self.robot, self.environment)):
             buf[_PAR + i] = v
         for i, v in enumerate(initial_position):
@@ -74,33 +91,49 @@ class ScaraPlant:
         self._h = 0.0
         self._acc = k.acc
         self._step = k.steps[self.robot.integrator]
-        self.tau = [0.0, 0.0, 0.0]
         self._acc(self._arg)  # f1, and q̈ with τ = 0
-        self._fresh = True    # q̈ in the buffer belongs to (q, q̇, τ)
-        self._publish()
 
-    def _publish(self) -> None:
-        z, t2, t3, zd, t2d, t3d, f1 = _OUTPUTS(self._buf)
-        self.q = [z, t2, t3]
-        self.qd = [zd, t2d, t3d]
-        self.force = [f1, 0.0, 0.0]
+    @property
+    def buffer(self):
+        """The kernels' buffer (state, torque, outputs at :data:`~scara_plant.kernels.LAYOUT`)."""
+        return self._buf
+
+    @property
+    def q(self) -> list:
+        return self._buf[_Q:_Q + 3].tolist()
+
+    @property
+    def qd(self) -> list:
+        return self._buf[_QD:_QD + 3].tolist()
+
+    @property
+    def force(self) -> list:
+        return [self._buf[_F1], 0.0, 0.0]
+
+    @property
+    def tau(self) -> list:
+        return self._buf[_TAU:_TAU + 3].tolist()
 
     def set_torque(self, tau) -> None:
         """Apply ``τ`` from now on (zero-order hold until the next call) [N, N m, N m]."""
-        tau = [float(tau[0]), float(tau[1]), float(tau[2])]
-        if tau != self.tau:
-            buf = self._buf
-            buf[_TAU], buf[_TAU + 1], buf[_TAU + 2] = tau
-            self.tau = tau
-            self._fresh = False
+        t1, t2, t3 = float(tau[0]), float(tau[1]), float(tau[2])
+        buf = self._buf
+        if not (buf[_TAU] == t1 and buf[_TAU + 1] == t2 and buf[_TAU + 2] == t3):
+            buf[_TAU], buf[_TAU + 1], buf[_TAU + 2] = t1, t2, t3
+            buf[_STALE] = 1.0
 
     @property
     def acceleration(self):
         """``Ẍ`` now, with the torque now applied (direct feedthrough of ``τ``)."""
-        if not self._fresh:
+        if self._buf[_STALE] != 0.0:
             self._acc(self._arg)
-            self._fresh = True
-        return list(_QDD_AT(self._buf, 8 * _QDD))
+        return self._buf[_QDD:_QDD + 3].tolist()
+
+    @property
+    def acceleration_at_start(self):
+        """``Ẍ`` at the start of the last :meth:`step`, with the torque it held: the step's
+        first stage (what :attr:`acceleration` gave just before the step)."""
+        return self._buf[_QDD:_QDD + 3].tolist()
 
     @property
     def outputs(self):
@@ -110,9 +143,9 @@ class ScaraPlant:
     def get_state(self) -> dict:
         """A JSON-ready snapshot: ``q, q̇`` [m, rad; m/s, rad/s], the held torque ``τ`` and
         the outputs at the current communication point."""
-        return {"q": list(self.q), "qd": list(self.qd), "tau": list(self.tau),
-                "force": list(self.force),
-                "qdd": list(_QDD_AT(self._buf, 8 * _QDD)) if self._fresh else None}
+        buf = self._buf
+        return {"q": self.q, "qd": self.qd, "tau": self.tau, "force": self.force,
+                "qdd": buf[_QDD:_QDD + 3].tolist() if buf[_STALE] == 0.0 else None}
 
     def set_state(self, state: dict) -> None:
         """Restore a snapshot of :meth:`get_state`."""
@@ -120,14 +153,14 @@ class ScaraPlant:
         for i in range(3):
             buf[_Q + i] = float(state["q"][i])
             buf[_QD + i] = float(state["qd"][i])
+            buf[_TAU + i] = float(state["tau"][i])
         buf[_F1] = float(state["force"][0])
-        self.tau = []
-        self.set_torque(state["tau"])
-        self._fresh = state["qdd"] is not None
-        if self._fresh:
+        if state["qdd"] is None:
+            buf[_STALE] = 1.0
+        else:
             for i in range(3):
                 buf[_QDD + i] = float(state["qdd"][i])
-        self._publish()
+            buf[_STALE] = 0.0
 
     def step(self, step_size: float, tau=None) -> None:
         """Advance by ``step_size`` with the torque held (``tau``, if given, applied first).
@@ -135,26 +168,19 @@ class ScaraPlant:
         Raises
         ------
         PlantStateError
-            The state is no longer finite (a torque far out of any physical range); the
-            plant must be reset.
+            The step would leave the range of floating point numbers (a torque far out of
+            any physical range); the plant stays at the state before the step.
         """
         if tau is not None:
             self.set_torque(tau)
-        if not self._fresh:
-            self._acc(self._arg)
         if step_size != self._h:
             self._buf[_H] = self._h = float(step_size)
         try:
             failed = self._step(self._arg)
         except (ValueError, OverflowError):  # the Python kernels' math on inf: cos(inf)
             failed = True
-        self._fresh = False
         if failed:
             raise PlantStateError(
                 f"the plant's state is not finite after a step of {step_size!r} s with the "
-                f"torque {self.tau} held (q = {list(self._buf[_Q:_Q + 3])}, "
-                f"q̇ = {list(self._buf[_QD:_QD + 3])}): the torque drove the model out of range")
-        z, t2, t3, zd, t2d, t3d, f1 = _OUTPUTS(self._buf)
-        self.q = [z, t2, t3]
-        self.qd = [zd, t2d, t3d]
-        self.force = [f1, 0.0, 0.0]
+                f"torque {self.tau} held from q = {self.q}, q̇ = {self.qd}: the torque drove "
+                f"the model out of range (the plant stays at that state)")
