@@ -19,7 +19,8 @@ import time
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent / "bare_fmu"
+ROOT = Path(__file__).resolve().parents[1]
+HERE = ROOT / "benchmarks" / "bare_fmu"
 SLAVES = {"plant": HERE / "BarePlant.py", "controller": HERE / "BareController.py"}
 
 
@@ -28,7 +29,7 @@ def _sources_digest() -> str:
 
     import fmu_loader
     digest = hashlib.sha256(fmu_loader.source_digest().encode())
-    for f in sorted(HERE.glob("*.py")):
+    for f in sorted(HERE.glob("*.py")) + sorted((ROOT / "fmu_common").glob("*.py")):
         digest.update(f.read_bytes())
     return digest.hexdigest()[:16]
 
@@ -48,7 +49,7 @@ def build_bare_pair(out_dir: str | os.PathLike, native: bool = True) -> dict:
     shutil.rmtree(out, ignore_errors=True)
     out.mkdir(parents=True)
     for role, script in SLAVES.items():
-        built = Path(FmuBuilder.build_FMU(script, dest=out, project_files=[HERE / "bare_common.py"]))
+        built = Path(FmuBuilder.build_FMU(script, dest=out, project_files=[HERE / "bare_common.py", ROOT / "fmu_common"]))
         if native:
             fmu_loader.embed_loader(built, requires=())
         assert built == paths[role], (built, paths[role])

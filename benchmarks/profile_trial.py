@@ -18,15 +18,20 @@ The parts, each one trial of the default scenario (3600 samples):
 ``fmu``
     the real FMUs' trial (:meth:`lic.master.CoSimulation.run_trial`, benchmark 1);
 ``slaves``
-    the two real slave objects driven from Python without FMI: per sample the 7 methods the
-    native layer calls (``get_real``, ``set_real``, ``do_step``) with the values the master
-    passes: the slaves' Python and the cores, without the layer, ctypes or the master;
+    the two real slave objects driven from Python without FMI, as the native layer drives
+    them: the values copied between their shared cells, their ``do_step``, the plant's
+    ``Xddot`` by its core: the slaves' Python and the cores, without the layer, ctypes or
+    the master;
 ``bare-slaves``
-    the same for the bare slaves (no model);
+    the same for the bare slaves (no model): ``slaves`` minus ``bare-slaves`` is what the
+    models add to the floor;
 ``controller``, ``plant``
     the controller core stepping the trial's recorded measurements, the plant core the
-    trial's recorded torques as the slave calls it (``set_torque``, ``acceleration``,
-    ``step``);
+    trial's recorded torques, as the in-process engine calls them (``step_lists``;
+    ``set_torque``, ``step``, ``acceleration_at_start``);
+``kernels``
+    only the two compiled kernels of a sample, called through ctypes with their inputs put
+    in their buffers (the controller's law, the plant's ``q̈`` and step): the arithmetic;
 ``in-process``
     the in-process trial (:func:`lic.reference_run.run_trial_in_process`, benchmark 2).
 
@@ -51,7 +56,8 @@ import time
 ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "benchmarks")]
 
-PARTS = ("loop", "floor", "fmu", "slaves", "bare-slaves", "controller", "plant", "in-process")
+PARTS = ("loop", "floor", "fmu", "slaves", "bare-slaves", "controller", "plant", "kernels",
+         "in-process")
 
 
 class _Parts:
@@ -127,33 +133,41 @@ class _Parts:
         return slaves
 
     def _drive(self, classes):
-        """One trial of the 7 slave methods per sample, as the master's ordering calls them."""
+        """One trial of the slaves as the native layer drives them while stepping: the values
+        the master exchanges copied between the cells the slaves share (fmu_common.shared),
+        ``do_step`` called from Python, the plant's ``Xddot`` computed by its core (in the
+        FMU the layer calls the same compiled ``acc``)."""
         s = self.scenario
         n, h = s.grid.samples, s.grid.step_size
 
-        def vrs(slave, signals):
+        def cells(slave, signals):
+            by_vr = {vr: (a, k) for vr, a, k, _ in slave.fmi_shared_reals().entries}
             by_name = {v.name: vr for vr, v in slave.vars.items()}
-            return tuple(by_name[f"{sig}[{i}]"] for sig in signals for i in (1, 2, 3))
-
-        state = {}
+            return [by_vr[by_name[f"{sig}[{i}]"]] for sig in signals for i in (1, 2, 3)]
 
         def run():
             slaves = self._slave_objects(classes)   # a fresh trial (fmi2Reset)
             c, p = slaves["controller"], slaves["plant"]
-            p_out, c_in = vrs(p, ("X", "Xdot", "F")), vrs(c, ("X", "Xdot", "F"))
-            c_out, p_in, p_acc = vrs(c, ("T", "z", "m")), vrs(p, ("T",)), vrs(p, ("Xddot",))
-            pg, ps, pd = p.get_real, p.set_real, p.do_step
-            cg, cs, cd = c.get_real, c.set_real, c.do_step
+            measured = list(zip(cells(p, ("X", "Xdot", "F")), cells(c, ("X", "Xdot", "F"))))
+            torque = list(zip(cells(c, ("T",)), cells(p, ("T",))))
+            outputs = cells(c, ("T", "z", "m"))
+            core = getattr(p, "core", None)
+            stale = None if core is None else (p._buffer, 31)
+            acceleration = (lambda: core.acceleration) if core is not None else (lambda: None)
+            cd, pd = c.do_step, p.do_step
             for j in range(n):
                 t = j * h
-                y = pg(p_out)
-                cs(c_in, y)
+                for (a, i), (b, k) in measured:      # plant get, controller set
+                    b[k] = a[i]
                 cd(t, h)
-                u = cg(c_out)
-                ps(p_in, u[:3])
-                pg(p_acc)
+                [a[i] for a, i in outputs]           # controller get
+                for (a, i), (b, k) in torque:        # plant set (T invalidates Xddot)
+                    if b[k] != a[i]:
+                        b[k] = a[i]
+                        if stale is not None:
+                            stale[0][stale[1]] = 1.0
+                acceleration()                       # plant get Xddot
                 pd(t, h)
-            state["last"] = slaves
         return run
 
     def _slaves(self):
@@ -177,7 +191,7 @@ class _Parts:
 
         def run():
             ctrl = make_controller(self.scenario, store=MemoryStore(), key="profile")
-            step = ctrl.step
+            step = ctrl.step_lists
             for j in range(n):
                 step(x[j], xd[j], f[j])
         return run
@@ -194,8 +208,43 @@ class _Parts:
             core = ScaraPlant(s.robot, env, s.trajectory.initial_position())
             for j in range(n):
                 core.set_torque(torques[j])
-                core.acceleration
                 core.step(h)
+                core.acceleration_at_start
+        return run
+
+    def _kernels(self):
+        from lic_controller import step_kernel
+        from lic_controller.memory import MemoryStore
+        from lic.reference_run import make_controller
+        from scara_plant.kernels import LAYOUT
+        from scara_plant.plant import ScaraPlant
+        s = self.scenario
+        rec = self.recorded()
+        inputs = [(rec.X[j].tolist(), rec.Xdot[j].tolist(), rec.F[j].tolist()) for j in range(len(rec.X))]
+        torques = rec.T.tolist()
+        n, h = s.grid.samples, s.grid.step_size
+        env = s.environment_for(s.contact_heights()[0])
+        at = {b: step_kernel.offset(b, 3) for b in ("X", "Xdot", "F")}
+        tau, stale = LAYOUT["tau"], LAYOUT["stale"]
+
+        def run():
+            ctrl = make_controller(s, store=MemoryStore(), key="profile-kernels")
+            core = ScaraPlant(s.robot, env, s.trajectory.initial_position())
+            core.step(h)                       # h in the buffer
+            core.reset(s.trajectory.initial_position())
+            core._buf[14] = h
+            cb, cf, ca = ctrl.buffer, ctrl._step_function, ctrl._step_arrays
+            pb, pf, pa = core.buffer, core._step, core._arg
+            ox, ov, of = at["X"], at["Xdot"], at["F"]
+            for j in range(n):
+                x, v, f = inputs[j]
+                cb[ox], cb[ox + 1], cb[ox + 2] = x
+                cb[ov], cb[ov + 1], cb[ov + 2] = v
+                cb[of], cb[of + 1], cb[of + 2] = f
+                cf(ca)
+                pb[tau], pb[tau + 1], pb[tau + 2] = torques[j]
+                pb[stale] = 1.0
+                pf(pa)
         return run
 
     def _in_process(self):

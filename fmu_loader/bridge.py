@@ -200,6 +200,16 @@ def variables(slave):
     return out
 
 
+def shared_reals(slave):
+    """``None``, or what the slave's ``fmi_shared_reals()`` declares for the layer to serve in
+    C: ``(pins, [(value reference, address, flags)], refresh function's address, its
+    argument's address, stale cell's address)`` (``fmu_common.shared.SharedReals.for_layer``;
+    addresses as ints, 0 for none). Asked for whenever the instance enters stepping mode."""
+    method = getattr(slave, "fmi_shared_reals", None)
+    declared = method() if method is not None else None
+    return None if declared is None else declared.for_layer()
+
+
 def describe(error, tb, debug):
     """One line for an exception the slave raised (with the traceback when ``debug``)."""
     text = f"{type(error).__name__}: {error}"

@@ -23,7 +23,10 @@
  *    an instance name while both live (bridge.py);
  *  - fmi2FreeInstance of an initialised, not terminated instance calls the slave's
  *    terminate() first (it releases the controller's memory file);
- *  - Python is never finalized (python_runtime.c).
+ *  - Python is never finalized (python_runtime.c);
+ *  - Real variables that the slave keeps in arrays it shares with the layer
+ *    (fmu_common.shared, declared by its fmi_shared_reals()) are read and written in C,
+ *    without entering Python, while the instance is stepping.
  */
 #ifndef _GNU_SOURCE
 #define _GNU_SOURCE
@@ -71,6 +74,14 @@ typedef struct {
     char *name;
 } var_t;
 
+/* a Real the slave shares (fmu_common.shared): where its value is, and what a read or a
+ * write of it may do natively */
+enum { S_READ = 1, S_WRITE = 2, S_INVALIDATES = 4, S_REFRESH = 8 };
+typedef struct {
+    double *at;
+    int flags;
+} shared_t;
+
 /* value references of a request as a Python tuple, and (tuple,) as call arguments */
 typedef struct {
     size_t n;
@@ -97,6 +108,10 @@ typedef struct instance {
     vr_entry_t cache[VR_CACHE];
     int cache_next;
     PyObj strings; /* the bytes behind the last fmi2GetString's pointers */
+    shared_t *shared; /* by value reference (nvars entries), or NULL: nothing served natively */
+    PyObj shared_pins; /* the declaration: keeps the shared arrays alive and unresized */
+    int (*refresh)(double *);
+    double *refresh_arg, *stale;
     double last_time;
     int wants_to_terminate;
     int errors_on_stderr;
@@ -266,9 +281,21 @@ static void free_variables(instance_t *in)
     in->nvars = 0;
 }
 
+/* GIL held: no variable served natively any more */
+static void drop_shared(instance_t *in)
+{
+    free(in->shared);
+    in->shared = NULL;
+    if (in->shared_pins) P.DecRef(in->shared_pins);
+    in->shared_pins = NULL;
+    in->refresh = NULL;
+    in->refresh_arg = in->stale = NULL;
+}
+
 /* GIL held: drop the Python objects of the current slave */
 static void drop_slave(instance_t *in)
 {
+    drop_shared(in);
     for (int k = 0; k < NMETHODS; k++) {
         if (in->method[k]) P.DecRef(in->method[k]);
         in->method[k] = NULL;
@@ -423,6 +450,112 @@ fail:
     if (args) P.DecRef(args);
     free(copy);
     return NULL;
+}
+
+/* ---------------------------------------------------------------------------------- */
+/* shared Reals: served in C while stepping                                           */
+
+/* GIL held: (re)read what the slave shares (bridge.shared_reals); any problem with the
+ * declaration leaves nothing shared (everything then goes through the slave's Python) and
+ * is logged as a warning */
+static void load_shared(instance_t *in)
+{
+    drop_shared(in);
+    PyObj f = lic_bridge("shared_reals");
+    PyObj args = f ? P.TupleNew(1) : NULL;
+    if (!args) {
+        P.ErrClear();
+        return;
+    }
+    P.IncRef(in->slave);
+    P.TupleSetItem(args, 0, in->slave);
+    PyObj d = P.ObjectCall(f, args, NULL);
+    P.DecRef(args);
+    if (!d) {
+        char text[TEXT_SIZE];
+        lic_describe_exception(text, sizeof text, in->logging_on);
+        emitf(in, fmi2Warning, "the slave's fmi_shared_reals() failed (%s); its variables are "
+              "served through Python", text);
+        return;
+    }
+    if (d == P.None) {
+        P.DecRef(d);
+        return;
+    }
+    const char *problem = NULL;
+    shared_t *shared = calloc(in->nvars ? in->nvars : 1, sizeof *shared);
+    PyObj entries = P.TupleSize(d) == 5 ? P.TupleGetItem(d, 1) : NULL;
+    lic_ssize_t n = entries ? P.ListSize(entries) : -1;
+    void *refresh = NULL, *refresh_arg = NULL, *stale = NULL;
+    if (!shared) problem = "out of memory";
+    else if (n < 0) problem = "not (pins, [(vr, address, flags)], refresh, argument, stale)";
+    else {
+        refresh = P.LongAsVoidPtr(P.TupleGetItem(d, 2));
+        refresh_arg = P.LongAsVoidPtr(P.TupleGetItem(d, 3));
+        stale = P.LongAsVoidPtr(P.TupleGetItem(d, 4));
+        if (P.ErrOccurred()) problem = "a refresh or stale address is not an int";
+        else if (refresh && !refresh_arg) problem = "a refresh function without its argument";
+    }
+    for (lic_ssize_t i = 0; !problem && i < n; i++) {
+        PyObj e = P.ListGetItem(entries, i);
+        unsigned long vr = e ? (unsigned long)P.LongAsLong(P.TupleGetItem(e, 0)) : 0;
+        void *at = e ? P.LongAsVoidPtr(P.TupleGetItem(e, 1)) : NULL;
+        long flags = e ? P.LongAsLong(P.TupleGetItem(e, 2)) : 0;
+        if (!e || P.ErrOccurred() || !at) problem = "an entry is not (vr, address, flags)";
+        else if (vr >= in->nvars || !in->vars[vr].present || in->vars[vr].type != T_REAL)
+            problem = "an entry's value reference is not a Real variable of the slave";
+        else if (((flags & S_INVALIDATES) && !stale) || ((flags & S_REFRESH) && (!stale || !refresh)))
+            problem = "an invalidating or refreshed entry without a stale cell or refresh function";
+        else {
+            shared[vr].at = (double *)at;
+            shared[vr].flags = (int)flags;
+        }
+    }
+    if (problem) {
+        P.ErrClear();
+        free(shared);
+        P.DecRef(d);
+        emitf(in, fmi2Warning, "the slave's fmi_shared_reals() declaration is not usable (%s); its "
+              "variables are served through Python", problem);
+        return;
+    }
+    in->shared = shared;
+    in->shared_pins = d;
+    *(void **)(&in->refresh) = refresh;
+    in->refresh_arg = (double *)refresh_arg;
+    in->stale = (double *)stale;
+}
+
+/* all of vr[] shared and readable: their values into v (1); else 0, nothing read. No GIL. */
+static int native_get(instance_t *in, const fmi2ValueReference vr[], size_t n, fmi2Real v[])
+{
+    int refresh = 0;
+    for (size_t i = 0; i < n; i++) {
+        int flags = in->shared[vr[i]].flags;
+        if (!(flags & S_READ)) return 0;
+        refresh |= flags & S_REFRESH;
+    }
+    if (refresh && *in->stale != 0.0 && (in->refresh(in->refresh_arg) != 0 || *in->stale != 0.0))
+        return 0; /* the slave's Python computes it (and says why not) */
+    for (size_t i = 0; i < n; i++) v[i] = *in->shared[vr[i]].at;
+    return 1;
+}
+
+/* all of vr[] shared and writable: v written (1); else 0, nothing written. No GIL. */
+static int native_set(instance_t *in, const fmi2ValueReference vr[], size_t n, const fmi2Real v[])
+{
+    for (size_t i = 0; i < n; i++)
+        if (!(in->shared[vr[i]].flags & S_WRITE)) return 0;
+    for (size_t i = 0; i < n; i++) {
+        const shared_t *s = &in->shared[vr[i]];
+        if (!(s->flags & S_INVALIDATES)) {
+            *s->at = v[i];
+        } else if (!(*s->at == v[i])) { /* a change (or NaN) invalidates what depends on it */
+            *s->at = v[i];
+            *in->stale = 1.0;
+        }
+    }
+    return 1;
 }
 
 /* ---------------------------------------------------------------------------------- */
@@ -592,6 +725,7 @@ static fmi2Status get_common(fmi2Component c, const char *function, int type, co
         zero_fill(type, v, n);
         return fmi2Error;
     }
+    if (type == T_REAL && in->shared && in->mode == M_STEP && native_get(in, vr, n, v.r)) return fmi2OK;
     lic_gil_t gil = lic_gil_enter();
     fmi2Status s = get_values(in, function, type, vr, n, v);
     lic_gil_leave(gil);
@@ -606,6 +740,7 @@ static fmi2Status set_common(fmi2Component c, const char *function, int type, co
     if (n == 0) return fmi2OK;
     if (!vr || !values) return REFUSE(in, "%s: NULL array for %zu values; nothing was set", function, n);
     if (check_references(in, function, vr, n, type, 1) != 0) return fmi2Error;
+    if (type == T_REAL && in->shared && in->mode == M_STEP && native_set(in, vr, n, values)) return fmi2OK;
     lic_gil_t gil = lic_gil_enter();
     fmi2Status s = set_values(in, function, type, vr, n, values);
     lic_gil_leave(gil);
@@ -917,9 +1052,10 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c)
         return REFUSE(in, "fmi2ExitInitializationMode: only allowed in initialization mode; %s", MODE_TEXT[in->mode]);
     lic_gil_t gil = lic_gil_enter();
     fmi2Status s = call_slave(in, "fmi2ExitInitializationMode", "exit_initialization_mode", NULL, fmi2OK);
+    in->mode = M_STEP; /* stepping even after an error: the slave answers every doStep with the reason */
+    load_shared(in);
+    drain(in);
     lic_gil_leave(gil);
-    /* stepping even after an error: the slave answers every doStep with the reason */
-    in->mode = M_STEP;
     in->wants_to_terminate = 0;
     return s;
 }
@@ -1207,11 +1343,17 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate s)
     } else {
         status = python_error(in, "fmi2SetFMUstate");
     }
-    lic_gil_leave(gil);
     if (status <= fmi2Warning) {
         in->mode = st->mode;
         in->wants_to_terminate = 0;
     }
+    if (in->mode == M_STEP) { /* the slave may share other cells now (or none) */
+        load_shared(in);
+        drain(in);
+    } else {
+        drop_shared(in);
+    }
+    lic_gil_leave(gil);
     return status;
 }
 

@@ -456,6 +456,7 @@ static int resolve_python(void *h)
     SYM(LongFromLong, "PyLong_FromLong");
     SYM(LongFromUnsignedLong, "PyLong_FromUnsignedLong");
     SYM(LongAsLong, "PyLong_AsLong");
+    SYM(LongAsVoidPtr, "PyLong_AsVoidPtr");
     SYM(FloatFromDouble, "PyFloat_FromDouble");
     SYM(FloatAsDouble, "PyFloat_AsDouble");
     SYM(BoolFromLong, "PyBool_FromLong");

@@ -50,6 +50,7 @@ typedef struct {
     PyObj (*LongFromLong)(long);
     PyObj (*LongFromUnsignedLong)(unsigned long);
     long (*LongAsLong)(PyObj);
+    void *(*LongAsVoidPtr)(PyObj);
     PyObj (*FloatFromDouble)(double);
     double (*FloatAsDouble)(PyObj);
     PyObj (*BoolFromLong)(long);

@@ -7,6 +7,10 @@ name, so it survives ``fmi2Reset`` (which builds a new object of this class) and
 Because the name is the key, the FMU's native layer refuses a second live instance with a
 name in use (``exclusive_instance_name``). A ``doStep`` of ``k`` samples steps the core ``k``
 times with the inputs held (:func:`fmu_common.protocol.samples_in_step`).
+
+The inputs ``X, Xdot, F, X_d, Xdot_d`` and outputs ``T, z, m`` live in the core's kernel
+buffer, which this slave shares with the FMU's native FMI layer (:mod:`fmu_common.shared`):
+while stepping, their ``fmi2GetReal``/``fmi2SetReal`` are served in C.
 """
 
 import numpy as np
@@ -22,7 +26,8 @@ from lic_controller.memory import MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
                                        TrialGrid, paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
-from fmu_common import hot_path
+from fmu_common import hot_path, shared
+from lic_controller import step_kernel
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
@@ -39,6 +44,9 @@ class LearningImpedanceController(Fmi2Slave):
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=3600.0 / 244.0,
                                            step_size=1.0 / 244.0)
     exclusive_instance_name = True  # the learned profile is kept under the instance name
+    _INPUTS, _OUTPUTS = ("X", "Xdot", "F", "X_d", "Xdot_d"), ("T", "z", "m")
+    # the inputs and outputs: cells of the core's kernel buffer (fmu_common.shared)
+    X, Xdot, F, X_d, Xdot_d, T, z, m = (shared.SharedAttribute() for _ in range(8))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -62,15 +70,12 @@ class LearningImpedanceController(Fmi2Slave):
         self.saturated_samples = 0
         reference = ReferenceTrajectory()
         self.reference = {name: getattr(reference, name) for name in _REFERENCE_FIELDS}
-        # inputs and outputs
-        self.X = [0.0] * 3
-        self.Xdot = [0.0] * 3
-        self.F = [0.0] * 3
+        # inputs and outputs, in the buffer the core's kernel works on
+        self._buffer = step_kernel.new_buffer(3)
+        for name in self._INPUTS + self._OUTPUTS:
+            shared.bind(self, name, shared.SharedVector.of(
+                self._buffer, step_kernel.offset(name, 3), 3))
         self.X_d = list(reference.initial_position())
-        self.Xdot_d = [0.0] * 3
-        self.T = [0.0] * 3
-        self.z = [0.0] * 3
-        self.m = [0.0] * 3
         self.trial = 0
         self.core = None
 
@@ -155,6 +160,12 @@ class LearningImpedanceController(Fmi2Slave):
     get_real = hot_path.get_real
     set_real = hot_path.set_real
 
+    def fmi_shared_reals(self):
+        """The inputs and outputs for the native FMI layer to serve in C (once the core exists)."""
+        if self.core is None:
+            return None
+        return shared.declare(self, read=self._INPUTS + self._OUTPUTS, write=self._INPUTS)
+
     def log(self, msg, status=Fmi2Status.ok, category=None, debug=None):
         super().log(log_text(self, msg), status, category)  # '%' for pythonfmu's binary
 
@@ -179,7 +190,8 @@ class LearningImpedanceController(Fmi2Slave):
                                        learning=self.learning, key=self.instance_name,
                                        memory_file=self.memory_file, limits=limits,
                                        fresh_start=bool(self.fresh_start),
-                                       accept_other_gains=bool(self.accept_other_gains))
+                                       accept_other_gains=bool(self.accept_other_gains),
+                                       buffer=self._buffer)
         except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
             # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
             # the slave twice (host SIGSEGV after a few). The error is logged; the native layer
@@ -211,19 +223,18 @@ class LearningImpedanceController(Fmi2Slave):
             return False
         # a step of k samples (within 0.5 ns per sample: an engine whose clock counts whole
         # nanoseconds, libcosim, rounds h) steps the core k times with the inputs held
-        samples = samples_in_step(step_size, core.grid.step_size)
+        h = core.grid.step_size
+        samples = 1 if step_size == h else samples_in_step(step_size, h)
         if samples is None:
-            self.log(step_refusal(step_size, core.grid.step_size), Fmi2Status.error)
+            self.log(step_refusal(step_size, h), Fmi2Status.error)
             return ERROR
-        x, xdot, force = self.X, self.Xdot, self.F
-        reference = () if self.use_builtin_reference else (self.X_d, self.Xdot_d)
         try:
             for _ in range(samples):
-                T, z, m = core.step(x, xdot, force, *reference)
-                if core.saturated:
+                if core.step_in_place():   # the inputs and outputs are in the shared buffer
+                    # T was saturated
                     self.saturated_samples = core.saturated_samples
                     if core.saturated_samples == 1:
-                        self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
+                        self.log(f"doStep at t = {current_time!r}: T = {self.T.tolist()} saturated to "
                                  f"torque_limit = {core.limits.torque_limit.tolist()} (reported once "
                                  f"a trial; see the output saturated_samples)", Fmi2Status.warning)
         except SignalError as exc:
@@ -236,7 +247,6 @@ class LearningImpedanceController(Fmi2Slave):
         except Exception as exc:  # noqa: BLE001 - an exception would crash pythonfmu's binary
             self.log(f"doStep at t = {current_time!r}: {type(exc).__name__}: {exc}", Fmi2Status.error)
             return False
-        self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
         if core.completed:
             self.trial = core.trial_index + 1
         return True

@@ -11,8 +11,16 @@ noise; parameters ``sensor_*``, all off by default, when the measured outputs ar
 ones bit for bit). The sensors measure at every sample of the grid, so their filters run at
 ``step_size`` whatever the communication step; each trial has its own seeded draws
 (``sensor_seed``, ``sensor_trial``).
+
+The inputs ``T`` and outputs ``X, Xdot, F, Xddot, X_meas, Xdot_meas, F_meas`` live in arrays
+this slave shares with the FMU's native FMI layer (:mod:`fmu_common.shared`; the true state
+in the core's kernel buffer): while stepping, their ``fmi2GetReal``/``fmi2SetReal`` are
+served in C (``Xddot`` computed there by the compiled kernel when ``T`` changed). With the
+sensor models off, ``X_meas, Xdot_meas, F_meas`` are the cells of ``X, Xdot, F``; with one
+on, cells of their own that ``doStep`` fills after each sample.
 """
 import math
+from math import isfinite
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
@@ -21,16 +29,19 @@ from pythonfmu.default_experiment import DefaultExperiment
 from fmu_common import VariableTable, add_unit_definitions, restore_variables, variable_values, vector
 from fmu_common.protocol import ERROR, log_text, samples_in_step, step_refusal
 from fmu_common.state import set_state_or_refuse
+from scara_plant.kernels import BUFFER_SIZE, LAYOUT
+from scara_plant.native import default_kernels
 from scara_plant.parameters import EnvironmentParameters, ParameterError, ScaraParameters
 from scara_plant.plant import ScaraPlant as PlantCore
 from sensor_models import SensorModel, SensorParameterError, SensorParameters
-from fmu_common import hot_path
+from fmu_common import hot_path, shared
 
 _LENGTH = ("m", "rad", "rad")
 _SPEED = ("m/s", "rad/s", "rad/s")
 _ACCEL = ("m/s2", "rad/s2", "rad/s2")
 _FORCE = ("N", "N.m", "N.m")
 _HZ = ("Hz", "Hz", "Hz")
+_MEASURED = ("X_meas", "Xdot_meas", "F_meas")
 
 _INITIALISATIONS: dict = {}
 """Instance name -> trials initialised in this process (``sensor_trial = -1``: the trial index)."""
@@ -57,6 +68,8 @@ class ScaraPlant(Fmi2Slave):
                    "one-sided compliant plane on the z axis (6); joint space = task space")
     default_experiment = DefaultExperiment(start_time=0.0, stop_time=3600.0 / 244.0,
                                            step_size=1.0 / 244.0)
+    # the input and outputs: cells of the core's kernel buffer (fmu_common.shared)
+    T, X, Xdot, F, X_meas, Xdot_meas, F_meas = (shared.SharedAttribute() for _ in range(7))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -73,9 +86,16 @@ class ScaraPlant(Fmi2Slave):
                     "contact_damping": env.contact_damping}
         self.X0 = [0.0, 2.017, 1.885]
         self.step_size = type(self).default_experiment.step_size  # the paper's 1/244 s
-        self.T = [0.0] * 3
         self.core = None
-        self.X, self.Xdot, self.F = list(self.X0), [0.0] * 3, [0.0] * 3
+        self._kernels = default_kernels()
+        self._buffer, _ = self._kernels.buffer(BUFFER_SIZE)
+        buf, zeros = self._buffer, shared.new_array(2)   # F[2], F[3] are always 0
+        shared.bind(self, "X", shared.SharedVector.of(buf, LAYOUT["q"], 3))
+        shared.bind(self, "Xdot", shared.SharedVector.of(buf, LAYOUT["qd"], 3))
+        shared.bind(self, "F", shared.SharedVector([(buf, LAYOUT["f1"]), (zeros, 0), (zeros, 1)]))
+        shared.bind(self, "T", shared.SharedVector.of(buf, LAYOUT["tau"], 3,
+                                                      stale=(buf, LAYOUT["stale"])))
+        self.X = self.X0
         self._Xddot = [0.0] * 3
         # sensor models (sensor_models.SensorParameters), all off
         self.sensor = {name: [0.0] * 3 for name, _, _ in _SENSOR_VECTORS}
@@ -83,7 +103,8 @@ class ScaraPlant(Fmi2Slave):
         self.sensor_differentiate_position = False
         self.sensor_seed, self.sensor_trial, self.sensor_samples = 0, -1, 3600
         self.sensors = None
-        self.X_meas, self.Xdot_meas, self.F_meas = self.X, self.Xdot, self.F
+        self._measured = shared.new_array(9)   # X_meas, Xdot_meas, F_meas with a sensor on
+        self._bind_measured()
 
         v = VariableTable(self)
         self._variables = v
@@ -178,6 +199,22 @@ class ScaraPlant(Fmi2Slave):
     get_real = hot_path.get_real
     set_real = hot_path.set_real
 
+    def fmi_shared_reals(self):
+        """The input and outputs for the native FMI layer to serve in C (once the core exists);
+        ``Xddot`` too where the kernels are compiled (the layer computes it with ``acc``).
+        ``X_meas, Xdot_meas, F_meas`` are served from the cells they are bound to
+        (:meth:`_bind_measured`), which ``doStep`` fills when a sensor model is on."""
+        if self.core is None:
+            return None
+        k, buf, stale = self._kernels, self._buffer, (self._buffer, LAYOUT["stale"])
+        if k.acc_address is None:
+            return shared.declare(self, read=("X", "Xdot", "F", "T") + _MEASURED, write=("T",),
+                                  invalidating=("T",), stale=stale)
+        return shared.declare(self, read=("X", "Xdot", "F", "T", "Xddot") + _MEASURED, write=("T",),
+                              invalidating=("T",), refreshed=("Xddot",),
+                              refresh=(k.acc_address, buf), stale=stale, keep=k,
+                              views={"Xddot": shared.SharedVector.of(buf, LAYOUT["qdd"], 3)})
+
     @property
     def _xddot(self):
         return self._acceleration()
@@ -192,9 +229,7 @@ class ScaraPlant(Fmi2Slave):
         core = self.core
         if core is None:
             return self._Xddot
-        if core.tau != self.T:  # the input changed since the last step: direct feedthrough
-            core.set_torque(self.T)
-        return core.acceleration
+        return core.acceleration  # with the torque in the buffer (direct feedthrough)
 
     def exit_initialization_mode(self):
         try:
@@ -220,10 +255,11 @@ class ScaraPlant(Fmi2Slave):
             self.init_error = str(exc)
             self.log(self.init_error, Fmi2Status.error)
             return ERROR
-        self.core = PlantCore(robot, env, self.X0)
-        self.core.set_torque(self.T)
+        tau = self.T.tolist()   # the core starts the buffer afresh
+        self.core = PlantCore(robot, env, self.X0, kernels=self._kernels, buffer=self._buffer)
+        self.core.set_torque(tau)
         self.sensors = sensors
-        self._publish()
+        self._bind_measured()
         self._measure()
 
     def _sensor_model(self, h):
@@ -253,11 +289,15 @@ class ScaraPlant(Fmi2Slave):
             _INITIALISATIONS[self.instance_name] = trial + 1
         return SensorModel(params, h, self.sensor_seed, trial, self.sensor_samples)
 
-    def _publish(self):
-        core = self.core
-        self.X, self.Xdot, self.F = core.q, core.qd, core.force
+    def _bind_measured(self):
+        """``X_meas, Xdot_meas, F_meas``: the cells of ``X, Xdot, F`` with the sensors off
+        (the same values, bit for bit), cells of their own with a sensor model on."""
         if self.sensors is None:
-            self.X_meas, self.Xdot_meas, self.F_meas = self.X, self.Xdot, self.F
+            views = (self.X, self.Xdot, self.F)
+        else:
+            views = tuple(shared.SharedVector.of(self._measured, 3 * i, 3) for i in range(3))
+        for name, view in zip(("X_meas", "Xdot_meas", "F_meas"), views):
+            shared.bind(self, name, view)
 
     def _measure(self):
         """The sensors measure the state at the current sample."""
@@ -275,44 +315,40 @@ class ScaraPlant(Fmi2Slave):
                      Fmi2Status.error)
             return False
         h = self._sample_period
-        if h == 0.0:
+        if step_size == h:
+            samples = 1
+        elif h == 0.0:
             samples, h = 1, step_size
         else:
             samples = samples_in_step(step_size, h)
             if samples is None:
                 self.log(step_refusal(step_size, h), Fmi2Status.error)
                 return ERROR
-        tau = self.T
-        if not (math.isfinite(tau[0]) and math.isfinite(tau[1]) and math.isfinite(tau[2])):
-            self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}", Fmi2Status.error)
-            return False
         before = core.get_state() if samples > 1 else None
-        q, qd, force = core.q, core.qd, core.force   # core.step replaces these lists
         sensors = self.sensors
-        measured = None if sensors is None else (sensors.get_state(), self.X_meas,
-                                                 self.Xdot_meas, self.F_meas)
+        measured = None if sensors is None else (
+            sensors.get_state(), self.X_meas.tolist(), self.Xdot_meas.tolist(), self.F_meas.tolist())
         try:
-            if core.tau != tau:  # usually set already by the Xddot output (direct feedthrough)
-                core.set_torque(tau)
             for _ in range(samples):
-                core.step(h)
+                core.step(h)   # a failed step leaves the core's state as it was
                 if sensors is not None:   # the sensors sample every step_size
                     self.X_meas, self.Xdot_meas, self.F_meas = sensors.measure(
                         sensors.sample, core.q, core.qd, core.force)
-            problem = None if math.isfinite(sum(core.q) + sum(core.qd)) else "a non-finite state"
         except (ArithmeticError, ValueError) as exc:  # e.g. math domain error for T = 1e300
-            problem = f"{type(exc).__name__}: {exc}"
-        if problem is not None:
-            if before is None:
-                before = {"q": q, "qd": qd, "tau": core.tau, "force": force, "qdd": None}
-            core.set_state(before)       # the sample is not taken: the state stays at t
+            if before is not None:
+                core.set_state(before)   # the samples are not taken: the state stays at t
             if measured is not None:
                 sensors.set_state(measured[0])
                 self.X_meas, self.Xdot_meas, self.F_meas = measured[1:]
-            self.log(f"doStep at t = {current_time!r}: the input T = {tau} gives {problem}; "
-                     f"the plant stays at t (the step is discarded)", Fmi2Status.error)
+            tau = self.T.tolist()
+            if not (isfinite(tau[0]) and isfinite(tau[1]) and isfinite(tau[2])):
+                self.log(f"doStep at t = {current_time!r}: non-finite input T = {tau}",
+                         Fmi2Status.error)
+            else:
+                self.log(f"doStep at t = {current_time!r}: the input T = {tau} gives "
+                         f"{type(exc).__name__}: {exc}; the plant stays at t (the step is "
+                         f"discarded)", Fmi2Status.error)
             return False
-        self._publish()
         return True
 
     # -- FMU state: canGetAndSetFMUstate, canSerializeFMUstate (JSON, see fmu_common.state) --
@@ -349,7 +385,6 @@ class ScaraPlant(Fmi2Slave):
             if self.core is None:
                 raise ValueError(self.init_error)
         self.core.set_state(state["core"])
-        self._publish()
         if self.sensors is not None:
             if sensed is None or sensed["trial"] != self.sensors.trial:
                 self.sensors = SensorModel(self.sensors.params, self.sensors.step_size,

@@ -7,15 +7,19 @@ from pythonfmu import Fmi2Slave
 
 import bare_common
 from bare_common import declare
+from fmu_common.shared import SharedAttribute
 
 
 class BareController(Fmi2Slave):
     """No arithmetic: the FMI calls' own cost."""
 
+    X, Xdot, F, T, z, m = (SharedAttribute() for _ in range(6))
+
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
         declare(self, inputs=("X", "Xdot", "F"), outputs=("T", "z", "m"))
 
+    fmi_shared_reals = bare_common.shared_reals
     get_real = bare_common.get_real
     set_real = bare_common.set_real
 

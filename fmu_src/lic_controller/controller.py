@@ -345,12 +345,17 @@ class LearningImpedanceController:
             for i, v in enumerate(values):
                 buf[o + i] = v
 
-    def step_in_place(self) -> None:
+    def step_in_place(self) -> bool:
         """:meth:`step` on the inputs in :attr:`buffer`; the outputs ``T, z, m`` go there.
 
         The inputs ``X, Ẋ, F`` (and ``X_d, Ẋ_d`` without a built-in reference) are the
         blocks of :data:`~lic_controller.step_kernel.BLOCKS` of the same names, as are the
         outputs; the FMU's FMI layer writes and reads them there. Raises as :meth:`step`.
+
+        Returns
+        -------
+        bool
+            :attr:`saturated`: whether ``T`` was saturated to the torque limit.
         """
         if self.fault is not None:
             raise TrialAborted(f"the trial was stopped ({self.fault}); nothing of it is learned; "
@@ -358,8 +363,10 @@ class LearningImpedanceController:
         code = self._step_function(self._step_arrays)
         if code:
             self._refuse(code)
-        if self._buf[1] == self._samples:
+        buf = self._buf
+        if buf[1] == self._samples:
             self._complete_trial()
+        return buf[4] != 0.0
 
     def _refuse(self, code: int):
         """Stop the trial for what the kernel found (``code``) in sample ``j``."""

@@ -58,10 +58,15 @@ class Kernels:
         ``acc(arg)``, ``arg`` from :meth:`buffer`.
     steps : dict
         ``{method name: step(arg)}``.
+    acc_address : int or None
+        The address of the compiled ``acc`` (``int acc(double *buf)``; native backend), for
+        callers in C (the FMU's FMI layer computes ``Ẍ`` with it).
     """
 
     def __init__(self, backend, acc, steps, path=None):
         self.backend, self.acc, self.steps, self.path = backend, acc, steps, path
+        self.acc_address = (ctypes.cast(acc, ctypes.c_void_p).value
+                            if backend == "native" else None)
 
     def buffer(self, size: int = kernels.BUFFER_SIZE):
         """A zeroed buffer of ``size`` doubles for the kernels, and the argument passing it.
