@@ -82,16 +82,18 @@ class FloorTrial:
     def run(self):
         """The trial as :meth:`lic.master.CoSimulation.run_trial` steps it (no parameters)."""
         from lic.master import _COLUMNS
-        from lic.trial import MeasurementNoise, TrialRecord
+        from lic.trial import MEASURED_SIGNALS, TrialRecord
         cosim, grid = self.cosim, self.scenario.grid
         n, h = grid.samples, grid.step_size
         cosim.controller.start({}, grid.duration)
         cosim.plant.start({}, grid.duration)
         rec = TrialRecord.empty(0, n, h, 0.0)
-        calls = cosim._calls(n, h, MeasurementNoise({}, 0, 0, n))
+        calls = cosim._calls(n, h, False)   # no sensor model: the controller gets X, Xdot, F
         buf, _ = cosim._buffer(n)
         cosim._step(n, h, calls)
         for signal, column in _COLUMNS.items():
+            if signal in MEASURED_SIGNALS:   # the true signals themselves (no sensor model)
+                continue
             getattr(rec, signal)[:] = buf[:, column:column + 3]
         return rec
 

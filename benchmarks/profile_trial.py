@@ -85,10 +85,9 @@ class _Parts:
     def _loop(self):
         from bench_master_loop import _loop_of
         import lic.master
-        from lic.trial import MeasurementNoise
         s = self.scenario
         n, h = s.grid.samples, s.grid.step_size
-        return _loop_of(lic.master, s.master, n, h, MeasurementNoise({}, 0, 0, n))
+        return _loop_of(lic.master, s.master, n, h, False)   # no sensor model
 
     def _floor(self):
         from floor import FloorTrial, build_bare_pair

@@ -193,7 +193,7 @@ def third_party_imports(sources: dict[str, bytes]) -> list[str]:
     -------
     list of str
         Sorted names that are neither standard library nor a module/package in the
-        FMU's resources (e.g. ``["numpy"]`` for the controller, ``[]`` for the plant).
+        FMU's resources (e.g. ``["numpy"]`` for both FMUs: the cores and the sensor models use numpy).
     """
     bundled = set()
     for name in sources:
