@@ -2,20 +2,27 @@
 
 Run from the project folder (FMUs are built into ``build/`` first if needed)::
 
-    .venv/bin/python benchmarks/run.py                 # all five, 5 repetitions
+    .venv/bin/python benchmarks/run.py                 # all of them, 5 repetitions
     .venv/bin/python benchmarks/run.py --reps 9 --json benchmarks/results.json
     .venv/bin/python benchmarks/run.py --only 1,2,3    # a subset
     .venv/bin/python benchmarks/run.py --from-json benchmarks/results.json --markdown
 
-The benchmarks (numbering of issue 6):
+The benchmarks:
 
 1. one trial of the default scenario through the two FMUs with the fmpy master
    (:class:`lic.master.CoSimulation`, recording on): the wall time of ``run_trial``,
-   reset, parameters and initialisation included;
+   reset, parameters and initialisation included; beside it the *floor* of such a trial
+   (``benchmarks/floor.py``): a bare FMU pair with the same step variables whose ``doStep``
+   does nothing, stepped by the same loop with the same 7 FMI calls a sample --
+   ``pythonfmu_floor`` built by pythonfmu alone (its C++ binary: pythonfmu's own call
+   cost), ``native_floor`` with this project's native FMI layer, as ``lic build`` builds
+   the real FMUs; ratio (1)/floor;
 2. the same trial in-process on the same cores without FMI
-   (:func:`lic.reference_run.run_trial_in_process`); ratio (1)/(2);
+   (:func:`lic.reference_run.run_trial_in_process`); ratio (1)/(2); and whether the records
+   of (1) and (2) are bit-identical (``check``);
 3. the same two FMUs stepped by ``ecospy`` (ecos, a C++ engine) with its own connections and
-   no recording: reset, initialisation and ``N`` steps; ratio (1)/(3);
+   no recording (reset, initialisation and ``N`` steps), and by ``libcosimpy`` (libcosim;
+   no reset: a new execution, instantiation included, every trial);
 4. a 30-trial ``lic run`` as a subprocess (FMUs already built), wall time and peak memory
    (maximum resident set size of the child, from ``os.wait4``);
 5. a cProfile summary of one FMU trial: shares of plant arithmetic, controller arithmetic,
@@ -25,8 +32,9 @@ The benchmarks (numbering of issue 6):
    small Python functions: the trial's process time against the plant and controller cores
    replaying the trial and the trial's FMI calls priced at the bare call cost.
 
-Benchmarks 1-3 run interleaved (1, 2, 3, 1, 2, 3, ...) so that a noisy shared machine
-slows them alike; each figure is the median of the repetitions. Nothing here asserts a time.
+Benchmarks 1-3 run interleaved (1, floors, 2, 3, 1, floors, 2, 3, ...) so that a noisy
+shared machine slows them alike; each figure is the median of the repetitions, and the
+ratios are of medians (wall time, and in brackets process time). Nothing here asserts a time.
 """
 from __future__ import annotations
 
@@ -44,13 +52,13 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))   # floor.py
 BARE_FMU_SOURCE = ROOT / "benchmarks" / "bare_fmu" / "BareSlave.py"
 
 GOALS = {
-    "fmu_trial_s": 0.2,
-    "ratio_fmu_over_in_process": 1.3,
-    "ratio_fmu_over_ecospy": 1.2,
-    "lic_run_30_wall_s": 10.0,
+    "ratio_fmu_over_floor": 2.0,       # the FMU trial against pythonfmu's own call floor
+    "in_process_trial_s": 0.03,
+    "lic_run_30_wall_s": 3.0,
     "lic_run_30_peak_mb": 300.0,
 }
 
@@ -73,12 +81,14 @@ class FmuTrial:
                                   controller_name=f"bench-fmu-{os.getpid()}",
                                   algorithm=scenario.master)
         self.k = 0
+        self.records = []   # trial k's record (compared with the in-process run's)
 
     def __call__(self) -> float:
         k = self.k % len(self.heights)
         start, cpu = time.perf_counter(), time.process_time()
-        self.cosim.run_trial(self.scenario, self.k, self.heights[k])
+        rec = self.cosim.run_trial(self.scenario, self.k, self.heights[k])
         elapsed = time.perf_counter() - start, time.process_time() - cpu
+        self.records.append(rec)
         self.k += 1
         return elapsed
 
@@ -99,6 +109,7 @@ class InProcessTrial:
         self.heights = scenario.contact_heights()
         self.controller = make_controller(scenario, store=MemoryStore(), key="bench-in-process")
         self.k = 0
+        self.records = []
 
     def __call__(self) -> float:
         from lic.reference_run import run_trial_in_process
@@ -106,8 +117,9 @@ class InProcessTrial:
         start, cpu = time.perf_counter(), time.process_time()
         if self.k:
             self.controller.next_trial()
-        run_trial_in_process(self.scenario, self.controller, self.k, self.heights[k])
+        rec = run_trial_in_process(self.scenario, self.controller, self.k, self.heights[k])
         elapsed = time.perf_counter() - start, time.process_time() - cpu
+        self.records.append(rec)
         self.k += 1
         return elapsed
 
@@ -160,15 +172,100 @@ class EcosTrial:
             self.structure.free()
 
 
-def bench_trials(scenario, paths, reps: int, which: set) -> dict:
+class LibcosimTrial:
+    """Benchmark 3b: the two FMUs connected and stepped by libcosim (``libcosimpy``), no
+    recording. libcosim has no reset: each trial is a new execution (the FMUs instantiated,
+    connected, their parameters set, then ``N`` steps)."""
+
+    name = "libcosim"
+
+    def __init__(self, scenario, paths):
+        from lic.master import controller_parameters, plant_parameters
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        log_output_level(CosimLogLevel.WARNING)
+        self.paths, self.samples = paths, scenario.grid.samples
+        self.step_ns = round(scenario.grid.step_size * 1e9)
+        self.parameters = {"controller": controller_parameters(scenario, True),
+                           "plant": plant_parameters(scenario, scenario.contact_heights()[0])}
+        self.k = 0
+
+    @staticmethod
+    def _set(ex, index, refs, values):
+        for name, value in values.items():
+            if isinstance(value, bool):
+                ok = ex.boolean_initial_value(index, refs[name], value)
+            elif isinstance(value, int):
+                ok = ex.integer_initial_value(index, refs[name], value)
+            elif isinstance(value, str):
+                ok = ex.string_initial_value(index, refs[name], value)
+            else:
+                ok = ex.real_initial_value(index, refs[name], float(value))
+            if not ok:
+                raise RuntimeError(f"libcosim refused the initial value of {name}")
+
+    def __call__(self) -> float:
+        import gc
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimSlave import CosimLocalSlave
+        start, cpu = time.perf_counter(), time.process_time()
+        ex = CosimExecution.from_step_size(self.step_ns)
+        index = {role: ex.add_local_slave(CosimLocalSlave(
+                     fmu_path=str(self.paths[role]), instance_name=f"bench-lc-{role}-{os.getpid()}-{self.k}"))
+                 for role in ("controller", "plant")}
+        refs = {role: {v.name.decode(): v.reference for v in ex.slave_variables(i)}
+                for role, i in index.items()}
+        c, p = index["controller"], index["plant"]
+        for signal in ("X", "Xdot", "F"):
+            for i in (1, 2, 3):
+                ex.connect_real_variables(p, refs["plant"][f"{signal}[{i}]"],
+                                          c, refs["controller"][f"{signal}[{i}]"])
+        for i in (1, 2, 3):
+            ex.connect_real_variables(c, refs["controller"][f"T[{i}]"], p, refs["plant"][f"T[{i}]"])
+        for role in ("controller", "plant"):
+            self._set(ex, index[role], refs[role],
+                      {k: v for k, v in self.parameters[role].items() if v != ""})
+        if not ex.step(self.samples):
+            raise RuntimeError("libcosim: the execution failed")
+        del ex
+        gc.collect()   # frees the FMU instances
+        self.k += 1
+        return time.perf_counter() - start, time.process_time() - cpu
+
+    def close(self):
+        pass
+
+
+def _max_difference(a, b) -> float:
+    """The largest absolute difference between two trial records' signals (0.0: equal)."""
+    import numpy as np
+    from lic.trial import SIGNALS
+    worst = 0.0
+    for name in SIGNALS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if x.shape != y.shape:
+            return float("inf")
+        if x.size:
+            d = np.abs(x - y)
+            if np.isnan(d).any():
+                return float("nan")
+            worst = max(worst, float(d.max()))
+    return worst
+
+
+def bench_trials(scenario, paths, reps: int, which: set, build_dir: Path | None = None) -> dict:
     """Benchmarks 1-3, interleaved, one warm-up run each."""
     runners = []
     if 1 in which:
+        from floor import FloorTrial, build_bare_pair
         runners.append(FmuTrial(scenario, paths))
+        bare = (build_dir or ROOT / "build") / "bare"
+        runners.append(FloorTrial(scenario, build_bare_pair(bare, native=False), "pythonfmu_floor"))
+        runners.append(FloorTrial(scenario, build_bare_pair(bare, native=True), "native_floor"))
     if 2 in which:
         runners.append(InProcessTrial(scenario))
     if 3 in which:
         runners.append(EcosTrial(scenario, paths))
+        runners.append(LibcosimTrial(scenario, paths))
     times = {r.name: [] for r in runners}
     cpus = {r.name: [] for r in runners}
     try:
@@ -185,11 +282,20 @@ def bench_trials(scenario, paths, reps: int, which: set) -> dict:
     out = {name: {"median_s": _median(t), "min_s": min(t), "max_s": max(t), "runs_s": t,
                   "cpu_median_s": _median(cpus[name]), "cpu_runs_s": cpus[name]}
            for name, t in times.items()}
-    for a, b, key in (("fmu", "in-process", "ratio_fmu_over_in_process"),
-                      ("fmu", "ecospy", "ratio_fmu_over_ecospy")):
+    for a, b, key in (("fmu", "pythonfmu_floor", "ratio_fmu_over_floor"),
+                      ("fmu", "native_floor", "ratio_fmu_over_native_floor"),
+                      ("fmu", "in-process", "ratio_fmu_over_in_process"),
+                      ("fmu", "ecospy", "ratio_fmu_over_ecospy"),
+                      ("fmu", "libcosim", "ratio_fmu_over_libcosim")):
         if a in out and b in out:
             out[key] = out[a]["median_s"] / out[b]["median_s"]
             out[key + "_cpu"] = out[a]["cpu_median_s"] / out[b]["cpu_median_s"]
+    byname = {r.name: r for r in runners}
+    if "fmu" in byname and "in-process" in byname:
+        pairs = list(zip(byname["fmu"].records, byname["in-process"].records))
+        worst = max((_max_difference(a, b) for a, b in pairs), default=float("nan"))
+        out["check"] = {"trials_compared": len(pairs), "fmu_vs_in_process_max_abs_diff": worst,
+                        "bit_identical": worst == 0.0}
     return out
 
 
@@ -436,22 +542,46 @@ def table(results: dict, markdown: bool = False) -> str:
             return "MISSED (wall); ok in process time"
         return "MISSED"
 
+    def wall_cpu(name):
+        return f"{_fmt(tr[name]['median_s'])} s ({_fmt(tr[name]['cpu_median_s'])})"
+
+    def ratio(key):
+        return f"{_fmt(tr[key], 2)} ({_fmt(tr[key + '_cpu'], 2)})"
+
     if "fmu" in tr:
-        v = tr["fmu"]["median_s"]
-        rows.append((f"1  FMU trial, fmpy master ({n} steps)", f"{_fmt(v)} s ({_fmt(tr['fmu']['cpu_median_s'])})", f"<= {GOALS['fmu_trial_s']} s",
-                     ok(v, GOALS["fmu_trial_s"], tr["fmu"].get("cpu_median_s"))))
+        rows.append((f"1  FMU trial, fmpy master ({n} steps)", wall_cpu("fmu"), "", ""))
+    if "pythonfmu_floor" in tr:
+        rows.append(("   floor: bare pair, pythonfmu's binary", wall_cpu("pythonfmu_floor"), "", ""))
+    if "native_floor" in tr:
+        rows.append(("   floor: bare pair, the project's native layer", wall_cpu("native_floor"), "", ""))
+    if "ratio_fmu_over_floor" in tr:
+        v = tr["ratio_fmu_over_floor"]
+        rows.append(("   ratio (1) / pythonfmu floor", ratio("ratio_fmu_over_floor"),
+                     f"<= {GOALS['ratio_fmu_over_floor']}",
+                     ok(v, GOALS["ratio_fmu_over_floor"], tr.get("ratio_fmu_over_floor_cpu"))))
+    if "ratio_fmu_over_native_floor" in tr:
+        rows.append(("   ratio (1) / native-layer floor", ratio("ratio_fmu_over_native_floor"), "", ""))
     if "in-process" in tr:
-        rows.append((f"2  in-process trial, same cores", f"{_fmt(tr['in-process']['median_s'])} s ({_fmt(tr['in-process']['cpu_median_s'])})", "", ""))
+        v = tr["in-process"]["median_s"]
+        rows.append(("2  in-process trial, same cores", wall_cpu("in-process"),
+                     f"<= {GOALS['in_process_trial_s']} s",
+                     ok(v, GOALS["in_process_trial_s"], tr["in-process"].get("cpu_median_s"))))
     if "ratio_fmu_over_in_process" in tr:
-        v = tr["ratio_fmu_over_in_process"]
-        rows.append(("   ratio (1)/(2)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_in_process_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_in_process']}",
-                     ok(v, GOALS["ratio_fmu_over_in_process"], tr.get("ratio_fmu_over_in_process_cpu"))))
-    if "ecospy" in tr:
-        rows.append((f"3  ecospy trial, same FMUs", f"{_fmt(tr['ecospy']['median_s'])} s ({_fmt(tr['ecospy']['cpu_median_s'])})", "", ""))
-    if "ratio_fmu_over_ecospy" in tr:
-        v = tr["ratio_fmu_over_ecospy"]
-        rows.append(("   ratio (1)/(3)", f"{_fmt(v, 2)} ({_fmt(tr['ratio_fmu_over_ecospy_cpu'], 2)})", f"<= {GOALS['ratio_fmu_over_ecospy']}",
-                     ok(v, GOALS["ratio_fmu_over_ecospy"], tr.get("ratio_fmu_over_ecospy_cpu"))))
+        rows.append(("   ratio (1)/(2)", ratio("ratio_fmu_over_in_process"), "", ""))
+    check = tr.get("check")
+    if check:
+        same = check["bit_identical"]
+        rows.append((f"   records of (1) and (2), {check['trials_compared']} trials",
+                     "bit-identical" if same else
+                     f"max |diff| {check['fmu_vs_in_process_max_abs_diff']:.3g}",
+                     "bit-identical", "ok" if same else "MISSED"))
+    for name, label, key in (("ecospy", "3  ecospy trial, same FMUs", "ratio_fmu_over_ecospy"),
+                             ("libcosim", "3b libcosim trial, same FMUs (new execution)",
+                              "ratio_fmu_over_libcosim")):
+        if name in tr:
+            rows.append((label, wall_cpu(name), "", ""))
+        if key in tr:
+            rows.append((f"   ratio (1)/({name})", ratio(key), "", ""))
     run = results.get("lic_run")
     if run:
         v, m = run["wall_median_s"], run["peak_mb_max"]
@@ -522,7 +652,7 @@ def main(argv=None) -> int:
                "goals": GOALS}
     load_before = os.getloadavg()[0]
     if which & {1, 2, 3}:
-        results["trials"] = bench_trials(scenario, paths, args.reps, which)
+        results["trials"] = bench_trials(scenario, paths, args.reps, which, build_dir)
     if 4 in which:
         results["lic_run"] = bench_lic_run(build_dir, args.run_reps)
     if 5 in which:
