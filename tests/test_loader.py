@@ -300,7 +300,13 @@ def test_python_without_numpy_gives_the_clear_message(c_host, controller_dir, co
 
 # -- building without a compiler ----------------------------------------------------------------
 def test_build_without_a_c_compiler_gives_plain_fmus(tmp_path):
-    """No cc/gcc on PATH and no CC: the plain pythonfmu FMUs, and a message saying so."""
+    """No cc/gcc on PATH and no CC: the plain pythonfmu FMUs with the Python kernels (none
+    of the libraries an earlier build left in the packages), and a message saying so."""
+    import lic_controller.native
+    import scara_plant.native
+    for kernels in (lic_controller.native, scara_plant.native):
+        if kernels.find_compiler():   # as after a build with a compiler
+            assert kernels.build_library() is not None
     empty = tmp_path / "empty-bin"
     empty.mkdir()
     env = _clean_env(PATH=str(empty))
@@ -313,5 +319,8 @@ def test_build_without_a_c_compiler_gives_plain_fmus(tmp_path):
         pytest.skip("sysconfig's CC is an absolute path to a compiler on this machine")
     assert proc.returncode == 0, proc.stderr
     assert "no C compiler found" in proc.stderr and "needs a Python FMI host" in proc.stderr
+    assert proc.stderr.count("runs its kernels as Python") == 2
     for name in ("LearningImpedanceController", "ScaraPlant"):
         assert not fmu_loader.is_embedded(tmp_path / "out" / f"{name}.fmu")
+        with zipfile.ZipFile(tmp_path / "out" / f"{name}.fmu") as z:
+            assert not [n for n in z.namelist() if "/_native/" in n]

@@ -68,15 +68,17 @@ def _source_digest(source: FmuSource) -> str:
     return digest.hexdigest()
 
 
-def _build_native(source: FmuSource) -> None:
-    """Compile the FMU's native kernels (same results as their Python form, faster); without
-    a C compiler the Python form runs, which ``lic build`` says."""
+def _build_native(source: FmuSource) -> Path | None:
+    """Compile the FMU's native kernels (same results as their Python form, faster) and
+    return the library; without a C compiler the Python form runs, which ``lic build`` says."""
     if not source.native:
-        return
+        return None
     native = importlib.import_module(source.native)
-    if native.build_library() is None:
+    library = native.build_library()
+    if library is None:
         print(f"lic build: no C compiler found: {source.name}.fmu runs its kernels as Python "
               "(same results, several times slower)", file=sys.stderr)
+    return None if library is None else Path(library)
 
 
 def _embed_loader(fmu: Path) -> None:
@@ -104,12 +106,17 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
     digest = _source_digest(source)
     if not force and _is_current(out_dir, source, digest):
         return fmu
-    _build_native(source)
+    library = _build_native(source)
     with tempfile.TemporaryDirectory(prefix="lic-build-") as tmp:
         project_files = []
         for package in source.packages:
             dest = Path(tmp) / package.name
-            shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            # compiled kernels: only the library just built (none without a compiler), not
+            # whatever an earlier build left in the package's _native folder
+            shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "_native"))
+            if library is not None and library.parent.parent.resolve() == package.resolve():
+                (dest / library.parent.name).mkdir()
+                shutil.copy2(library, dest / library.parent.name / library.name)
             project_files.append(dest)
         doc = source.documentation if source.documentation and source.documentation.exists() else None
         built = FmuBuilder.build_FMU(source.script, dest=tmp, project_files=project_files,
