@@ -5,6 +5,7 @@ Run from the project folder (FMUs are built into ``build/`` first if needed)::
     .venv/bin/python benchmarks/run.py                 # all of them, 5 repetitions
     .venv/bin/python benchmarks/run.py --reps 9 --json benchmarks/results.json
     .venv/bin/python benchmarks/run.py --only 1,2,3    # a subset
+    .venv/bin/python benchmarks/run.py --only 1,2 --samples 100000   # longer trials
     .venv/bin/python benchmarks/run.py --from-json benchmarks/results.json --markdown
 
 The benchmarks:
@@ -30,7 +31,7 @@ The benchmarks:
    master loop; the cost of a bare pythonfmu call (an FMU that does nothing,
    ``benchmarks/bare_fmu``); and (5b) the same split without a profiler, which inflates
    small Python functions: the trial's process time against the plant and controller cores
-   replaying the trial and the trial's FMI calls priced at the bare call cost.
+   replaying the trial and the floor of the trial's FMI calls on the native layer.
 
 Benchmarks 1-3 run interleaved (1, floors, 2, 3, 1, floors, 2, 3, ...) so that a noisy
 shared machine slows them alike; each figure is the median of the repetitions, and the
@@ -260,7 +261,9 @@ def bench_trials(scenario, paths, reps: int, which: set, build_dir: Path | None 
         runners.append(FmuTrial(scenario, paths))
         bare = (build_dir or ROOT / "build") / "bare"
         runners.append(FloorTrial(scenario, build_bare_pair(bare, native=False), "pythonfmu_floor"))
-        runners.append(FloorTrial(scenario, build_bare_pair(bare, native=True), "native_floor"))
+        import fmu_loader
+        if fmu_loader.find_compiler():   # the native layer is compiled at build
+            runners.append(FloorTrial(scenario, build_bare_pair(bare, native=True), "native_floor"))
     if 2 in which:
         runners.append(InProcessTrial(scenario))
     if 3 in which:
@@ -300,15 +303,17 @@ def bench_trials(scenario, paths, reps: int, which: set, build_dir: Path | None 
 
 
 # -- 4: lic run end to end -------------------------------------------------------------------
-def bench_lic_run(build_dir: Path, reps: int, trials: int = 30) -> dict:
-    """Benchmark 4: ``lic run --trials 30`` in a fresh process each time."""
+def bench_lic_run(build_dir: Path, reps: int, trials: int = 30, plots: bool = True) -> dict:
+    """Benchmark 4: ``lic run --trials 30`` in a fresh process each time (``plots=False``:
+    with ``--no-plots``, the same run without drawing its six figures)."""
     lic = Path(sys.executable).with_name("lic")
     command = [str(lic)] if lic.exists() else [sys.executable, "-m", "lic.cli"]
     walls, cpus, peaks = [], [], []
     for _ in range(reps):
         with tempfile.TemporaryDirectory(prefix="lic-bench-run-") as out:
-            args = command + ["run", "--trials", str(trials), "--no-progress",
-                              "--build-dir", str(build_dir), "--out", str(Path(out) / "results")]
+            args = command + ["run", "--trials", str(trials), "--no-progress"]
+            args += [] if plots else ["--no-plots"]
+            args += ["--build-dir", str(build_dir), "--out", str(Path(out) / "results")]
             start = time.perf_counter()
             proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                     cwd=ROOT)
@@ -427,13 +432,16 @@ def bench_profile(scenario, paths) -> dict:
             "top_functions": [{"function": name, "tottime_s": t} for t, name in top]}
 
 
-def bench_split(scenario, paths, reps: int, bare: dict) -> dict:
+def bench_split(scenario, paths, reps: int, build_dir: Path | None = None) -> dict:
     """Benchmark 5 without a profiler: the FMU trial's process time against its parts.
 
-    The plant core replaying the trial's torques, the controller core replaying its
-    measurements, and the trial's FMI calls priced at the bare pythonfmu call costs
-    (:func:`bench_bare_call`); what is left is the adapters' Python and the master loop.
+    The plant core replaying the trial's torques (``step``, as the plant FMU's ``doStep``
+    calls it), the controller core replaying its measurements (``step_lists``: the kernel
+    and the copies in and out that the FMU's shared buffer saves), and the floor of the
+    trial's FMI calls and master loop: the bare pair on the project's native layer
+    (``benchmarks/floor.py``); what is left is the slaves' ``do_step`` Python.
     """
+    from floor import FloorTrial, build_bare_pair
     from lic_controller.memory import MemoryStore
     from lic.master import CoSimulation
     from lic.reference_run import make_controller
@@ -443,9 +451,11 @@ def bench_split(scenario, paths, reps: int, bare: dict) -> dict:
     h, n = scenario.grid.step_size, scenario.grid.samples
     cosim = CoSimulation(paths["controller"], paths["plant"],
                          controller_name=f"bench-split-{os.getpid()}", algorithm=scenario.master)
-    fmu, plant, controller = [], [], []
+    floor = FloorTrial(scenario, build_bare_pair((build_dir or ROOT / "build") / "bare", native=True))
+    fmu, plant, controller, calls = [], [], [], []
     try:
         rec = cosim.run_trial(scenario, 0, heights[0])   # warm-up, and the inputs to replay
+        floor()
         torques = rec.T.tolist()
         x, xd, f = rec.X.tolist(), rec.Xdot.tolist(), rec.F.tolist()
         for k in range(1, reps + 1):
@@ -453,28 +463,28 @@ def bench_split(scenario, paths, reps: int, bare: dict) -> dict:
             cosim.run_trial(scenario, k, heights[0])
             fmu.append(time.process_time() - cpu)
 
+            calls.append(floor()[1])
+
             core = ScaraPlant(scenario.robot, scenario.environment_for(heights[0]),
                               scenario.trajectory.initial_position())
             cpu = time.process_time()
             for j in range(n):
                 core.set_torque(torques[j])
-                core.acceleration
                 core.step(h)
             plant.append(time.process_time() - cpu)
 
             ctrl = make_controller(scenario, store=MemoryStore(), key=f"bench-split-{k}")
             cpu = time.process_time()
             for j in range(n):
-                ctrl.step(x[j], xd[j], f[j])
+                ctrl.step_lists(x[j], xd[j], f[j])
             controller.append(time.process_time() - cpu)
     finally:
         cosim.close()
-    calls = (2 * bare["doStep_us"] + 2 * bare["getReal_9_us"] + bare["setReal_9_us"]
-             + bare["getReal_3_us"] + bare["setReal_3_us"]) * 1e-6 * n
+        floor.close()
     out = {"fmu_trial_cpu_s": _median(fmu), "plant_core_s": _median(plant),
-           "controller_core_s": _median(controller), "bare_fmi_calls_s": calls}
-    out["adapters_and_master_s"] = (out["fmu_trial_cpu_s"] - out["plant_core_s"]
-                                    - out["controller_core_s"] - calls)
+           "controller_core_s": _median(controller), "native_floor_s": _median(calls)}
+    out["slaves_python_s"] = (out["fmu_trial_cpu_s"] - out["plant_core_s"]
+                              - out["controller_core_s"] - out["native_floor_s"])
     return out
 
 
@@ -563,9 +573,11 @@ def table(results: dict, markdown: bool = False) -> str:
         rows.append(("   ratio (1) / native-layer floor", ratio("ratio_fmu_over_native_floor"), "", ""))
     if "in-process" in tr:
         v = tr["in-process"]["median_s"]
+        goal = n == 3600   # the goal is for the paper's 3600-sample trial
         rows.append(("2  in-process trial, same cores", wall_cpu("in-process"),
-                     f"<= {GOALS['in_process_trial_s']} s",
-                     ok(v, GOALS["in_process_trial_s"], tr["in-process"].get("cpu_median_s"))))
+                     f"<= {GOALS['in_process_trial_s']} s" if goal else "",
+                     ok(v, GOALS["in_process_trial_s"], tr["in-process"].get("cpu_median_s"))
+                     if goal else ""))
     if "ratio_fmu_over_in_process" in tr:
         rows.append(("   ratio (1)/(2)", ratio("ratio_fmu_over_in_process"), "", ""))
     check = tr.get("check")
@@ -590,6 +602,12 @@ def table(results: dict, markdown: bool = False) -> str:
                      ok(v, GOALS["lic_run_30_wall_s"], run.get("cpu_median_s"))))
         rows.append(("   lic run, peak memory (max RSS)", f"{m:.0f} MB", f"< {GOALS['lic_run_30_peak_mb']:.0f} MB",
                      ok(m, GOALS["lic_run_30_peak_mb"])))
+    run = results.get("lic_run_no_plots")
+    if run:
+        v = run["wall_median_s"]
+        rows.append((f"   lic run, {run['trials']} trials, --no-plots",
+                     f"{_fmt(v, 2)} s ({_fmt(run['cpu_median_s'], 2)})", f"< {GOALS['lic_run_30_wall_s']} s",
+                     ok(v, GOALS["lic_run_30_wall_s"], run.get("cpu_median_s"))))
     prof = results.get("profile")
     if prof:
         rows.append((f"5  profile of one FMU trial (cProfile, {_fmt(prof['profiled_trial_s'], 2)} s)", "share", "", ""))
@@ -606,9 +624,9 @@ def table(results: dict, markdown: bool = False) -> str:
         total = split["fmu_trial_cpu_s"]
         rows.append((f"5b the FMU trial without profiler (process time {_fmt(total)} s)", "s (share)", "", ""))
         for key, label in (("plant_core_s", "plant core (replayed torques)"),
-                           ("controller_core_s", "controller core (replayed inputs)"),
-                           ("bare_fmi_calls_s", "FMI calls at the bare pythonfmu cost (7 per step)"),
-                           ("adapters_and_master_s", "rest: adapters' Python + master loop")):
+                           ("controller_core_s", "controller core (replayed inputs, step_lists)"),
+                           ("native_floor_s", "FMI calls + master loop (the native-layer floor)"),
+                           ("slaves_python_s", "rest: the slaves' do_step Python")):
             rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
     load = results.get("load_average")
     if load:
@@ -630,6 +648,8 @@ def main(argv=None) -> int:
     parser.add_argument("--run-reps", type=int, default=3, help="repetitions of benchmark 4 (default 3)")
     parser.add_argument("--only", default="1,2,3,4,5", help="comma-separated benchmarks to run")
     parser.add_argument("--build-dir", default=str(ROOT / "build"), help="where the FMUs are (built if needed)")
+    parser.add_argument("--samples", type=int, default=None,
+                        help="samples per trial for benchmarks 1-3 and 5 (default: the scenario's 3600)")
     parser.add_argument("--json", metavar="FILE", help="also write the results as JSON")
     parser.add_argument("--markdown", action="store_true", help="print the table as Markdown")
     parser.add_argument("--from-json", metavar="FILE",
@@ -644,6 +664,8 @@ def main(argv=None) -> int:
     from lic.scenario import default_scenario
 
     scenario = default_scenario()
+    if args.samples is not None:
+        scenario = scenario.with_overrides({"trial": {"samples": args.samples}})
     build_dir = Path(args.build_dir)
     paths = build_fmus(build_dir)
     results = {"machine": {"python": sys.version.split()[0], "platform": platform.platform(),
@@ -655,11 +677,12 @@ def main(argv=None) -> int:
         results["trials"] = bench_trials(scenario, paths, args.reps, which, build_dir)
     if 4 in which:
         results["lic_run"] = bench_lic_run(build_dir, args.run_reps)
+        results["lic_run_no_plots"] = bench_lic_run(build_dir, args.run_reps, plots=False)
     if 5 in which:
         results["profile"] = bench_profile(scenario, paths)
         with tempfile.TemporaryDirectory(prefix="lic-bench-bare-") as tmp:
             results["bare_call"] = bench_bare_call(args.reps, Path(tmp))
-        results["split"] = bench_split(scenario, paths, args.reps, results["bare_call"])
+        results["split"] = bench_split(scenario, paths, args.reps, build_dir)
     results["load_average"] = [load_before, os.getloadavg()[0]]
     print(table(results, args.markdown))
     if args.json:
