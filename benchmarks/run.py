@@ -627,7 +627,8 @@ def table(results: dict, markdown: bool = False) -> str:
                            ("controller_core_s", "controller core (replayed inputs, step_lists)"),
                            ("native_floor_s", "FMI calls + master loop (the native-layer floor)"),
                            ("slaves_python_s", "rest: the slaves' do_step Python")):
-            rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
+            if key in split:   # (a file of an earlier run.py has other parts)
+                rows.append((f"   {label}", f"{_fmt(split[key])} ({100 * split[key] / total:.0f} %)", "", ""))
     load = results.get("load_average")
     if load:
         rows.append(("machine load average (1 min) before / after", f"{load[0]:.1f} / {load[1]:.1f}",
