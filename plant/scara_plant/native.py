@@ -58,10 +58,15 @@ class Kernels:
         ``acc(arg)``, ``arg`` from :meth:`buffer`.
     steps : dict
         ``{method name: step(arg)}``.
+    acc_address : int or None
+        The address of the compiled ``acc`` (``int acc(double *buf)``; native backend), for
+        callers in C (the FMU's FMI layer computes ``Ẍ`` with it).
     """
 
     def __init__(self, backend, acc, steps, path=None):
         self.backend, self.acc, self.steps, self.path = backend, acc, steps, path
+        self.acc_address = (ctypes.cast(acc, ctypes.c_void_p).value
+                            if backend == "native" else None)
 
     def buffer(self, size: int = kernels.BUFFER_SIZE):
         """A zeroed buffer of ``size`` doubles for the kernels, and the argument passing it.
@@ -73,9 +78,15 @@ class Kernels:
             the array itself (Python) or a ctypes array over its memory (native).
         """
         buf = array.array("d", bytes(8 * size))
+        return buf, self.argument(buf)
+
+    def argument(self, buf):
+        """What the kernels take for the buffer ``buf`` (an ``array.array("d")``): the array
+        itself (Python) or a ctypes array over its memory (native; ``buf`` cannot be resized
+        while it lives)."""
         if self.backend == "python":
-            return buf, buf
-        return buf, (ctypes.c_double * size).from_buffer(buf)
+            return buf
+        return (ctypes.c_double * len(buf)).from_buffer(buf)
 
     def __repr__(self):
         return f"Kernels({self.backend!r}{'' if self.path is None else f', {str(self.path)!r}'})"
