@@ -52,7 +52,7 @@ def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceContro
     sensors = SensorModel(scenario.sensors, h, scenario.seed, trial, samples)
     if sensors.active:
         rec.set_measured(*(np.zeros((samples, scenario.n)) for _ in range(3)))
-    jacobi = scenario.master == "jacobi"
+    jacobi, scara = scenario.master == "jacobi", scenario.plant == "scara"
     torque = [0.0] * scenario.n
     start = time.perf_counter()
     for j in range(samples):
@@ -66,8 +66,12 @@ def run_trial_in_process(scenario: Scenario, controller: LearningImpedanceContro
         # Gauss-Seidel: the torque of sample j acts over [t_j, t_j+1); Jacobi: both step on
         # the previous exchange, so the plant still holds T_{j-1}
         plant.set_torque(torque if jacobi else T)
-        plant.step(h)                                  # its first stage is Xddot at t_j
-        rec.Xddot[j] = plant.acceleration_at_start
+        if scara:
+            plant.step(h)                              # its first stage is Xddot at t_j
+            rec.Xddot[j] = plant.acceleration_at_start
+        else:
+            rec.Xddot[j] = plant.acceleration          # a robot's: Xddot at t_j, then the step
+            plant.step(h)
         torque = T
     rec.wall_time_s = time.perf_counter() - start
     rec.completed = controller.completed
