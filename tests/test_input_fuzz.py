@@ -193,6 +193,21 @@ def test_a_summary_with_any_field_replaced_exit_0_or_2(template, data):
     _resume_with(template, json.dumps(summary))
 
 
+@pytest.mark.parametrize("key, value", [("series_every", 2**64), ("planned_trials", 2**64),
+                                        ("memory_trials_at_start", -1)])
+def test_a_summary_count_out_of_64_bits_is_refused_by_name(template, key, value):
+    """Found by the fuzz test above: a count past 64 bits reached the HDF5 writer
+    (TypeError: object dtype) instead of being refused with the summary's key."""
+    summary = json.loads((template / "summary.json").read_text())
+    summary[key] = value
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        shutil.copytree(template, out)
+        (out / "summary.json").write_text(json.dumps(summary))
+        code, err = lic("run", "--resume", out, "--no-progress", "--no-plots")[:2]
+    assert code == 2 and key in err and "2**63" in err, err
+
+
 @pytest.mark.parametrize("content", [
     b"\xff\xfe\x00garbage", b"[trial]\nsamples = " + b"9" * 400 + b"\n", b'name = "a\\u0000b"\n',
     b"[controller]\nbeta = 1979-05-27\n", b"[trajectory]\nz_up_time = {a = 1}\n"])

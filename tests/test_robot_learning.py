@@ -106,3 +106,26 @@ def test_thirty_trials_bring_every_axis_below_ten_percent_of_trial_zero():
     ratio = w[-1] / w[0]
     assert np.all(ratio <= 0.10), ratio
     assert np.all(w[1:] < w[0])                  # and never above trial 0 on the way
+
+
+def test_a_stopped_robot_run_resumes_to_the_uninterrupted_result(tmp_path):
+    """``lic run --resume`` of a UR5 run (six axes per trial in its summary), in-process: a run
+    stopped after trial 1 goes on to the same learned profile as the uninterrupted run."""
+    from lic.experiment import StopRun, resume_run, run_scenario
+    from lic.results import read_summary
+    from lic.scenario import default_scenario
+
+    s = default_scenario().with_overrides({"plant": {"kind": "robot"},
+                                           "trial": {"samples": 300, "trials": 3}})
+    whole = run_scenario(s, engine="in-process", out_dir=tmp_path / "whole",
+                         memory_file=str(tmp_path / "whole.json"), plots=False)
+    def stop_after_trial_1(record, metrics):
+        if metrics["trial"] == 1:
+            raise StopRun("stopped for the test")
+    cut = run_scenario(s, engine="in-process", out_dir=tmp_path / "cut",
+                       memory_file=str(tmp_path / "cut.json"), plots=False,
+                       on_trial=stop_after_trial_1)
+    assert cut.failure is not None and read_summary(tmp_path / "cut")["status"] == "aborted"
+    resumed = resume_run(tmp_path / "cut", plots=False)
+    assert resumed.failure is None and len(read_summary(tmp_path / "cut")["trials"]) == 3
+    np.testing.assert_array_equal(resumed.final_profile, whole.final_profile)

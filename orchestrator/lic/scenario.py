@@ -453,7 +453,7 @@ def _robot_parameters(section: dict, n: int) -> RobotParameters:
     if 6 + len(robot.task_joints) != n:
         raise ParameterError("controller.axes", n, f"{6 + len(robot.task_joints)}: the robot's "
                              f"task space is the tool's position and rotation (6) and its "
-                             f"task joints ({len(robot.task_joints)})")
+                             f"task joints ({len(robot.task_joints)}, robot.task_joints)")
     return robot
 
 

@@ -18,8 +18,12 @@ from .writer import profile_fingerprint, scenario_fingerprint
 _COUNTS = ("planned_trials", "memory_trials_at_start", "series_every")
 
 
+COUNT_MAX = 2**63 - 1
+"""The largest count a summary may hold (a 64-bit integer: HDF5 attributes, TOML)."""
+
+
 def _count(value) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= COUNT_MAX
 
 
 def check_summary(summary, where: str = SUMMARY) -> dict:
@@ -41,9 +45,13 @@ def check_summary(summary, where: str = SUMMARY) -> dict:
             raise bad(f"{key!r} = {summary[key]!r} is not text")
     for key in _COUNTS:
         if key in summary and not _count(summary[key]):
-            raise bad(f"{key!r} = {summary[key]!r} is not a count")
+            raise bad(f"{key!r} = {summary[key]!r} is not a count in [0, 2**63 - 1]")
     if summary.get("series_every", 1) == 0:
         raise bad("'series_every' = 0 is not a count >= 1")
+    controller = summary["scenario"].get("controller")
+    axes = controller.get("axes", 3) if isinstance(controller, dict) else 3
+    if not _count(axes) or axes == 0:
+        raise bad(f"its scenario's 'controller.axes' = {axes!r} is not a count >= 1")
     trials = summary.get("trials", [])
     if not isinstance(trials, list):
         raise bad("'trials' is not a list")
@@ -51,9 +59,9 @@ def check_summary(summary, where: str = SUMMARY) -> dict:
         if not isinstance(entry, dict) or not _count(entry.get("trial")):
             raise bad(f"trials[{i}] is not a trial's record (an object with a 'trial' index)")
         rms = entry.get("rms_impedance_error")
-        if not (isinstance(rms, list) and len(rms) == 3
+        if not (isinstance(rms, list) and len(rms) == axes
                 and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in rms)):
-            raise bad(f"trials[{i}] has no 'rms_impedance_error' of 3 numbers")
+            raise bad(f"trials[{i}] has no 'rms_impedance_error' of {axes} numbers (one per axis)")
     for key in ("resumed", "lost_trials", "warnings"):
         if key in summary and not isinstance(summary[key], list):
             raise bad(f"{key!r} is not a list")
