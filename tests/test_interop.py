@@ -311,15 +311,22 @@ def test_ssp_runs_in_fmpy_ssp(ssp_file, scenario):
 
 
 # -- the examples of the README ------------------------------------------------------------
+DOC_EXAMPLE_FILES = ("README.md", "docs/interoperability.md")
+
+
 def _doc_examples():
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    return dict(re.findall(r"<!-- example: (\w+) -->\s*```python\n(.*?)```", text, re.S))
+    """``name -> code`` of the ``<!-- example: name -->`` blocks of the README and the docs."""
+    out = {}
+    for page in DOC_EXAMPLE_FILES:
+        text = (ROOT / page).read_text(encoding="utf-8")
+        out.update(re.findall(r"<!-- example: (\w+) -->\s*```python\n(.*?)```", text, re.S))
+    return out
 
 
 @pytest.mark.parametrize("name", ["fmpy", "ecospy", "libcosimpy"])
 def test_doc_example_runs(name, fmus, tmp_path, monkeypatch):
     examples = _doc_examples()
-    assert name in examples, f"README.md has no example {name!r}"
+    assert name in examples, f"none of {DOC_EXAMPLE_FILES} has an example {name!r}"
     monkeypatch.chdir(tmp_path)
     (tmp_path / "LearningImpedanceController.fmu").symlink_to(fmus["controller"])
     (tmp_path / "ScaraPlant.fmu").symlink_to(fmus["plant"])
