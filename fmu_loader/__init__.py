@@ -38,8 +38,10 @@ import zipfile
 
 HERE = Path(__file__).resolve().parent
 SOURCES = (HERE / "python_runtime.c", HERE / "fmi2_functions.c")
-"""C sources of the native layer."""
-HEADERS = (HERE / "fmi2_loader_types.h", HERE / "python_runtime.h")
+"""C sources of the native layer (FMI 2)."""
+SOURCES_FMI3 = (HERE / "python_runtime.c", HERE / "fmi3_functions.c")
+"""C sources of the native layer of the FMI 3 FMUs (the same runtime, FMI 3 functions)."""
+HEADERS = (HERE / "fmi2_loader_types.h", HERE / "fmi3_loader_types.h", HERE / "python_runtime.h")
 BRIDGE = HERE / "bridge.py"
 """The layer's Python helper, compiled into the library (``lic_bridge_source.h``)."""
 PYTHONFMU_LIBRARY = "pythonfmu-export.so"
@@ -48,6 +50,8 @@ BUILD_FILE = "python-build.cfg"
 USER_FILE = "python-library.txt"
 ENV_SETTING = "LIC_FMU_PYTHON_LIBRARY"
 PLATFORM = "linux64"
+PLATFORM_FMI3 = "x86_64-linux"
+"""The binaries folder of FMI 3 (platform tuple) for Linux x86-64."""
 CFLAGS = ("-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall", "-Wno-format-truncation",
           "-fvisibility=hidden", "-Wl,-Bsymbolic")
 LIBS = ("-ldl", "-lpthread", "-lm")
@@ -77,13 +81,14 @@ def find_compiler() -> str | None:
 def source_digest() -> str:
     """sha256 of the layer's sources (changes trigger a rebuild of the FMUs)."""
     digest = hashlib.sha256()
-    for f in (*SOURCES, *HEADERS, BRIDGE):
+    for f in (*dict.fromkeys((*SOURCES, *SOURCES_FMI3)), *HEADERS, BRIDGE):
         digest.update(f.name.encode())
         digest.update(f.read_bytes())
     return digest.hexdigest()
 
 
-def compile_loader(out: str | os.PathLike, compiler: str | None = None) -> Path:
+def compile_loader(out: str | os.PathLike, compiler: str | None = None, fmi_version: int = 2,
+                   extra_flags: tuple[str, ...] = ()) -> Path:
     """Compile the loader into the shared library ``out``.
 
     Parameters
@@ -92,6 +97,11 @@ def compile_loader(out: str | os.PathLike, compiler: str | None = None) -> Path:
         The ``.so`` to write.
     compiler : str, optional
         C compiler; default :func:`find_compiler`.
+    fmi_version : {2, 3}
+        The FMI functions it exports (``fmi2_functions.c`` or ``fmi3_functions.c``).
+    extra_flags : tuple of str
+        More compiler arguments (the tests compile the FMI 3 functions once against the
+        standard's headers: ``-DLIC_FMI3_STANDARD_HEADERS -I <fmpy/c-code> -Werror``).
 
     Raises
     ------
@@ -104,8 +114,9 @@ def compile_loader(out: str | os.PathLike, compiler: str | None = None) -> Path:
     out = Path(out)
     with tempfile.TemporaryDirectory(prefix="lic-loader-src-") as gen:
         (Path(gen) / "lic_bridge_source.h").write_text(bridge_header())
-        cmd = [compiler, *CFLAGS, "-I", str(HERE), "-I", gen, "-o", str(out),
-               *(str(f) for f in SOURCES), *LIBS]
+        sources = SOURCES_FMI3 if fmi_version == 3 else SOURCES
+        cmd = [compiler, *CFLAGS, *extra_flags, "-I", str(HERE), "-I", gen, "-o", str(out),
+               *(str(f) for f in sources), *LIBS]
         proc = subprocess.run(cmd, capture_output=True, text=True)
     if proc.returncode != 0:
         raise LoaderBuildError(f"{' '.join(cmd)} failed:\n{proc.stdout}{proc.stderr}")
@@ -231,12 +242,20 @@ def requirements_text(modules: list[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _model_identifier(names: list[str]) -> str:
-    libs = [n for n in names if n.startswith(f"binaries/{PLATFORM}/") and n.endswith(".so")
+def _model_identifier(names: list[str], platform: str = PLATFORM) -> str:
+    libs = [n for n in names if n.startswith(f"binaries/{platform}/") and n.endswith(".so")
             and not n.endswith(PYTHONFMU_LIBRARY)]
     if len(libs) != 1:
-        raise LoaderBuildError(f"expected one binaries/{PLATFORM}/<modelIdentifier>.so, found {libs}")
+        raise LoaderBuildError(f"expected one binaries/{platform}/<modelIdentifier>.so, found {libs}")
     return Path(libs[0]).stem
+
+
+def fmi_version(fmu: str | os.PathLike) -> int:
+    """The FMI major version of ``fmu`` (2 or 3), from its ``modelDescription.xml``."""
+    from xml.etree.ElementTree import fromstring
+    with zipfile.ZipFile(fmu) as z:
+        version = fromstring(z.read("modelDescription.xml")).get("fmiVersion", "")
+    return 3 if version.startswith("3") else 2
 
 
 def _new_file_mode() -> int:
@@ -298,17 +317,24 @@ def embed_loader(fmu: str | os.PathLike, compiler: str | None = None, loader: st
         No compiler / compile error, or the FMU is not a pythonfmu FMU.
     """
     fmu = Path(fmu)
+    version = fmi_version(fmu)
+    platform = PLATFORM_FMI3 if version == 3 else PLATFORM
     with zipfile.ZipFile(fmu) as z:
         names = z.namelist()
-        ident = _model_identifier(names)
+        ident = _model_identifier(names, platform)
         sources = {n: z.read(n) for n in names if n.startswith("resources/") and n.endswith(".py")}
     modules = list(requires) if requires is not None else third_party_imports(sources)
+    if version == 3 and requires is None and "numpy" not in modules:
+        modules = sorted([*modules, "numpy"])  # pythonfmu3 imports it for array variables
     with tempfile.TemporaryDirectory(prefix="lic-loader-") as tmp:
-        so = Path(loader) if loader else compile_loader(Path(tmp) / "loader.so", compiler)
-        replace = {f"binaries/{PLATFORM}/{ident}.so": so.read_bytes(),
+        so = Path(loader) if loader else compile_loader(Path(tmp) / "loader.so", compiler, version)
+        replace = {f"binaries/{platform}/{ident}.so": so.read_bytes(),
                    f"resources/{BUILD_FILE}": format_config(build_config(tuple(modules))).encode(),
                    "resources/requirements.txt": requirements_text(modules).encode()}
-        _rewrite(fmu, replace, remove=(f"binaries/{PLATFORM}/{PYTHONFMU_LIBRARY}",))
+        # pythonfmu3 also ships the C++ sources of its own binary, which this binary is not
+        # built from: an importer that compiles sources/ would build pythonfmu3's library
+        stale = tuple(n for n in names if version == 3 and n.startswith("sources/"))
+        _rewrite(fmu, replace, remove=(f"binaries/{PLATFORM}/{PYTHONFMU_LIBRARY}",) + stale)
     return fmu
 
 

@@ -108,13 +108,14 @@ def _registry():
     return table
 
 
-def slave_class(resources):
+def slave_class(resources, base="Fmi2Slave"):
     """The pythonfmu slave class of the FMU unpacked with this ``resources`` folder.
 
     The folder goes to the *end* of ``sys.path`` (pythonfmu puts it first): the FMU's own
     modules are found, and the host's installed packages are not shadowed by the copies
     inside the FMU. The class is the one of ``resources/slavemodule.txt``'s module that
-    derives from ``Fmi2Slave`` most deeply (what pythonfmu picks).
+    derives from ``base`` most deeply (what pythonfmu picks): ``Fmi2Slave`` (pythonfmu, FMI
+    2) or ``Fmi3SlaveBase`` (pythonfmu3, FMI 3).
     """
     folder = os.path.normpath(resources)
     if folder not in [os.path.normpath(p) for p in sys.path]:
@@ -126,16 +127,19 @@ def slave_class(resources):
     for value in vars(module).values():
         if isinstance(value, type):
             names = [c.__name__ for c in value.__mro__]
-            if "Fmi2Slave" in names and names.index("Fmi2Slave") > depth:
-                best, depth = value, names.index("Fmi2Slave")
+            if base in names and names.index(base) > depth:
+                best, depth = value, names.index(base)
     if best is None:
         raise LookupError(f"module {name!r} ({getattr(module, '__file__', '?')}) defines no "
-                          f"subclass of pythonfmu's Fmi2Slave")
+                          f"subclass of pythonfmu's {base}")
     return best
 
 
 def _key(cls, instance_name):
-    return f"{cls.__module__}.{cls.__qualname__}", instance_name
+    # a class may name the scope of its instance names (``instance_name_scope``): the FMI 2
+    # and FMI 3 controllers keep their profiles in one store, so they share one scope
+    scope = getattr(cls, "instance_name_scope", None) or f"{cls.__module__}.{cls.__qualname__}"
+    return scope, instance_name
 
 
 def instantiate(cls, instance_name, resources, visible, token):
@@ -154,7 +158,8 @@ def instantiate(cls, instance_name, resources, visible, token):
                 f"already live in this process; its learned profile is kept under its instance "
                 f"name, so a second instance with that name would learn on the first one's "
                 f"profile. Give every instance its own name (fmpy: "
-                f"FMU2Slave(..., instanceName='robot2'); ecos, libcosim: the component or "
+                f"{'FMU3Slave' if _is_fmi3(cls) else 'FMU2Slave'}(..., instanceName='robot2'); "
+                f"ecos, libcosim: the component or "
                 f"instance name), or free the first one before instantiating another")
         table.names[key] = token
     table.tokens[token] = key
@@ -208,6 +213,36 @@ def shared_reals(slave):
     method = getattr(slave, "fmi_shared_reals", None)
     declared = method() if method is not None else None
     return None if declared is None else declared.for_layer()
+
+
+def _is_fmi3(cls):
+    return any(c.__name__ == "Fmi3SlaveBase" for c in cls.__mro__)
+
+
+# -- FMI 3 ---------------------------------------------------------------------------------
+FMI3_TYPE_CODES = {"Float64": 0, "Int32": 1, "UInt64": 2, "Boolean": 3, "String": 4,
+                   "Float32": 5, "Int8": 6, "UInt8": 7, "Int16": 8, "UInt16": 9, "UInt32": 10,
+                   "Int64": 11, "Enumeration": 11, "Binary": 12, "Clock": 13}
+FMI3_CAUSALITY_CODES = dict(CAUSALITY_CODES, structuralParameter=6)
+
+
+def variables3(slave):
+    """``[(value reference, type, causality, variability, name, has a setter, values), ...]``
+    of a pythonfmu3 slave, for the FMI 3 functions' checks (:data:`FMI3_TYPE_CODES`,
+    :data:`FMI3_CAUSALITY_CODES`, :data:`VARIABILITY_CODES`). ``values`` is the number of
+    values the variable has now (1 for a scalar; an array's size follows its structural
+    parameters, so the table is read again after they change)."""
+    out = []
+    for vr, var in slave.vars.items():
+        kind = next((FMI3_TYPE_CODES[c.__name__] for c in type(var).__mro__
+                     if c.__name__ in FMI3_TYPE_CODES), -1)
+        causality = getattr(var.causality, "name", None) or "local"
+        variability = getattr(var.variability, "name", None) or "continuous"
+        size = int(var.size(slave.vars)) if getattr(var, "dimensions", None) else 1
+        out.append((int(vr), kind, FMI3_CAUSALITY_CODES.get(causality, 4),
+                    VARIABILITY_CODES.get(variability, 4), str(var.name),
+                    var.setter is not None, size))
+    return out
 
 
 def describe(error, tb, debug):
