@@ -13,11 +13,40 @@ understands, so that it degrades to pythonfmu's behaviour:
   arguments that are not there; the native layer passes the text as an argument
   (``slave.log_verbatim`` is true), so nothing is escaped there;
 * :func:`samples_in_step` -- a communication step must be a whole number of samples of the
-  FMU's grid (both FMUs step several samples per ``doStep`` with the inputs held).
+  FMU's grid (both FMUs step several samples per ``doStep`` with the inputs held);
+* :class:`Status` and :class:`DefaultExperiment` -- what pythonfmu (FMI 2) and pythonfmu3
+  (FMI 3) both read, so that the slaves' mapping code is written once for both.
+
+FMI 3's ``logMessage`` takes the text as an argument, never as a printf format: a slave of
+an FMI 3 framework says ``printf_logger = False`` and :func:`log_text` escapes nothing.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+import enum
 import math
+
+
+class Status(enum.IntEnum):
+    """A logged message's status: the numbers (and names) of ``fmi2Status`` and ``fmi3Status``
+    alike, which pythonfmu and pythonfmu3 both take (``log(msg, Status.error)``)."""
+
+    ok = 0
+    warning = 1
+    discard = 2
+    error = 3
+    fatal = 4
+
+
+@dataclass(frozen=True)
+class DefaultExperiment:
+    """The ``<DefaultExperiment>`` of a slave class (pythonfmu and pythonfmu3 read these
+    attributes)."""
+
+    start_time: float | None = None
+    stop_time: float | None = None
+    step_size: float | None = None
+    tolerance: float | None = None
 
 STEP_TOLERANCE = 0.5e-9
 """s per sample: half the resolution of an integer-nanosecond clock (libcosim rounds
@@ -46,7 +75,9 @@ ERROR = StatusResult(3)
 def log_text(slave, message) -> str:
     """``message`` as the host's logger must receive it from ``slave`` (see the module doc)."""
     text = str(message)
-    return text if getattr(slave, "log_verbatim", False) else text.replace("%", "%%")
+    if getattr(slave, "log_verbatim", False) or not getattr(slave, "printf_logger", True):
+        return text
+    return text.replace("%", "%%")
 
 
 def samples_in_step(step_size: float, sample_period: float) -> int | None:

@@ -23,8 +23,15 @@ def plain(value):
 
 
 def variable_values(slave) -> dict:
-    """``{name: value}`` of every registered variable of ``slave``."""
-    return {v.name: plain(v.getter()) for v in slave.vars.values()}
+    """``{name: value}`` of every registered variable of ``slave`` (an array as a list, a
+    copy), except those the slave derives from its core (``in_state = False``: the FMI 3
+    controller's ``m_profile``, which the core's own state holds)."""
+    out = {}
+    for v in slave.vars.values():
+        if getattr(v, "in_state", True):
+            value = v.getter()
+            out[v.name] = [plain(x) for x in value] if isinstance(value, (list, tuple)) else plain(value)
+    return out
 
 
 def restore_variables(slave, values: dict) -> None:
@@ -37,7 +44,10 @@ def restore_variables(slave, values: dict) -> None:
 
 
 def vector(values: dict, name: str, n: int = 3) -> list:
-    """``[values["name[1]"], ..., values["name[n]"]]``."""
+    """``[values["name[1]"], ..., values["name[n]"]]`` (FMI 2), or the array ``values["name"]``
+    (FMI 3)."""
+    if name in values:
+        return list(values[name])
     return [values[f"{name}[{i}]"] for i in range(1, n + 1)]
 
 
@@ -51,16 +61,15 @@ def set_state_or_refuse(slave, state: dict):
     pythonfmu's own binary (built without a C compiler), which answers fmi2Fatal and
     releases the slave twice (the host crashes after a few).
     """
-    from pythonfmu.enums import Fmi2Status
-
-    from .protocol import ERROR
+    from .protocol import ERROR, Status
 
     try:
         slave._restore_state(state)
     except Exception as exc:  # noqa: BLE001 - see above
         slave.core = None
-        slave.init_error = (f"fmi2SetFMUstate: the state cannot be restored: "
+        function = "fmi3SetFMUState" if getattr(slave, "fmi_version", 2) == 3 else "fmi2SetFMUstate"
+        slave.init_error = (f"{function}: the state cannot be restored: "
                             f"{type(exc).__name__}: {exc}")
-        slave.log(slave.init_error, Fmi2Status.error)
+        slave.log(slave.init_error, Status.error)
         return ERROR
     return None

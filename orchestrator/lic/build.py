@@ -1,7 +1,10 @@
-"""Building the controller and plant FMUs with pythonfmu (``lic build``).
+"""Building the controller and plant FMUs (``lic build``): FMI 2.0 with pythonfmu, FMI 3.0
+with pythonfmu3.
 
 Each FMU bundles its slave script, its numpy-only core package and the shared FMI
-plumbing (:mod:`fmu_common`); nothing of the orchestrator goes in.
+plumbing (:mod:`fmu_common`); nothing of the orchestrator goes in. The FMI 2.0 FMUs go into
+the build folder, the FMI 3.0 ones (same names, same cores and mapping code) into its
+``fmi3/`` subfolder.
 
 * :func:`build_fmus` -- the paper's pair: the 3-axis controller and the SCARA plant;
 * :func:`controller_source` -- the controller for ``N`` task axes of given kinds (length or
@@ -48,6 +51,17 @@ class FmuSource:
     robot plant: a missing one is reported by the plant's ``exitInitializationMode``, naming
     the package), so the native layer does not require them before instantiating; they
     are listed in ``resources/requirements.txt``."""
+    fmi_version: int = 2
+    """2: built with pythonfmu; 3: with pythonfmu3 (into the ``fmi3/`` subfolder)."""
+
+    @property
+    def excluded(self) -> tuple[str, ...]:
+        """Files of the packages the FMU leaves out: the other FMI version's side of
+        :mod:`fmu_common` (it imports that version's framework, which the FMU has not)."""
+        return _OTHER_VERSION[self.fmi_version]
+
+
+_OTHER_VERSION = {2: ("fmi3.py",), 3: ("fmi2.py", "hot_path.py")}
 
 
 CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
@@ -58,11 +72,33 @@ PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                    ROOT / "fmu_common"),
                   ROOT / "plant" / "documentation", native="scara_plant.native")
 SOURCES = (CONTROLLER, PLANT)
+CONTROLLER_FMI3 = FmuSource("LearningImpedanceController",
+                            ROOT / "fmu_src" / "LearningImpedanceController_fmi3.py",
+                            (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common",
+                             ROOT / "fmu_src" / "controller_mapping.py"),
+                            ROOT / "fmu_src" / "documentation_fmi3", fmi_version=3)
+PLANT_FMI3 = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant_fmi3.py",
+                       (ROOT / "plant" / "scara_plant", ROOT / "fmu_common",
+                        ROOT / "plant" / "scara_plant_mapping.py"),
+                       ROOT / "plant" / "documentation_fmi3", native="scara_plant.native",
+                       fmi_version=3)
+SOURCES_BY_VERSION = {2: SOURCES, 3: (CONTROLLER_FMI3, PLANT_FMI3)}
+FMI_VERSIONS = tuple(SOURCES_BY_VERSION)
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
                  "canHandleVariableCommunicationStepSize": False}
 """pythonfmu model options of both FMUs: their slaves implement the FMU state; a
 communication step must be a whole number of samples of the FMU's grid (docs/hosts.md),
 so a master must not shorten the last step to an arbitrary stop time."""
+BUILD_OPTIONS_FMI3 = {"canGetAndSetFMUState": True, "canSerializeFMUState": True,
+                      "canHandleVariableCommunicationStepSize": False}
+"""The same for pythonfmu3 (FMI 3 spells the state options with a capital S)."""
+
+
+def version_dir(out_dir: str | os.PathLike, fmi_version: int = 2) -> Path:
+    """Where the FMUs of ``fmi_version`` are built: ``out_dir`` (FMI 2) or ``out_dir/fmi3``."""
+    if fmi_version not in SOURCES_BY_VERSION:
+        raise ValueError(f"fmi_version must be one of {FMI_VERSIONS}, got {fmi_version!r}")
+    return Path(out_dir) / "fmi3" if fmi_version == 3 else Path(out_dir)
 
 
 def _source_digest(source: FmuSource) -> str:
@@ -75,7 +111,8 @@ def _source_digest(source: FmuSource) -> str:
         digest.update(Path(extra).read_bytes())
     files = [source.script]
     for package in source.packages:
-        files += sorted(p for p in package.rglob("*.py"))
+        files += sorted(p for p in package.rglob("*.py") if p.name not in source.excluded) \
+            if package.is_dir() else [package]
     if source.documentation and source.documentation.exists():
         files += sorted(p for p in source.documentation.rglob("*") if p.is_file())
     for f in files:
@@ -84,7 +121,8 @@ def _source_digest(source: FmuSource) -> str:
     import fmu_loader  # the FMU's platform binary (loader) is part of what is built
     digest.update(fmu_loader.source_digest().encode())
     digest.update(b"loader" if fmu_loader.find_compiler() else b"no compiler")
-    digest.update(repr(sorted(BUILD_OPTIONS.items())).encode())
+    options = BUILD_OPTIONS_FMI3 if source.fmi_version == 3 else BUILD_OPTIONS
+    digest.update(repr(sorted(options.items())).encode())
     if source.native:  # the compiled kernels, or their absence (the Python kernels run)
         native = importlib.import_module(source.native)
         digest.update(native.library_name().encode() if native.find_compiler() else b"python")
@@ -136,7 +174,7 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
 
     Returns the path of the ``.fmu`` file.
     """
-    out_dir = Path(out_dir)
+    out_dir = version_dir(out_dir, source.fmi_version)
     out_dir.mkdir(parents=True, exist_ok=True)
     fmu = out_dir / f"{source.name}.fmu"
     stamp = out_dir / f".{source.name}.sha256"
@@ -148,12 +186,16 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
         project_files = []
         for package in source.packages:
             dest = Path(tmp) / package.name
-            # compiled kernels: only the library just built (none without a compiler), not
-            # whatever an earlier build left in the package's _native folder
-            shutil.copytree(package, dest, ignore=shutil.ignore_patterns("__pycache__", "*.pyc", "_native"))
-            if library is not None and library.parent.parent.resolve() == package.resolve():
-                (dest / library.parent.name).mkdir()
-                shutil.copy2(library, dest / library.parent.name / library.name)
+            if package.is_dir():
+                # compiled kernels: only the library just built (none without a compiler), not
+                # whatever an earlier build left in the package's _native folder
+                shutil.copytree(package, dest, ignore=shutil.ignore_patterns(
+                    "__pycache__", "*.pyc", "_native", *source.excluded))
+                if library is not None and library.parent.parent.resolve() == package.resolve():
+                    (dest / library.parent.name).mkdir()
+                    shutil.copy2(library, dest / library.parent.name / library.name)
+            else:
+                shutil.copyfile(package, dest)
             project_files.append(dest)
         if source.config is not None:
             from fmu_common.axes import CONFIG_FILE
@@ -164,9 +206,15 @@ def build_fmu(source: FmuSource, out_dir: str | os.PathLike = "build", force: bo
             shutil.copyfile(extra, dest)
             project_files.append(dest)
         doc = source.documentation if source.documentation and source.documentation.exists() else None
-        out = Path(tmp) / "out"
-        built = FmuBuilder.build_FMU(source.script, dest=out, project_files=project_files,
-                                     documentation_folder=doc, **BUILD_OPTIONS)
+        if source.fmi_version == 3:
+            from pythonfmu3.builder import FmuBuilder as Fmu3Builder
+            built = Fmu3Builder.build_FMU(source.script, dest=Path(tmp) / "out",
+                                          project_files=project_files, documentation_folder=doc,
+                                          **BUILD_OPTIONS_FMI3)
+        else:
+            built = FmuBuilder.build_FMU(source.script, dest=Path(tmp) / "out",
+                                         project_files=project_files, documentation_folder=doc,
+                                         **BUILD_OPTIONS)
         _embed_loader(Path(built), source.checked)
         partial = out_dir / f".{source.name}.fmu.partial"
         shutil.copyfile(built, partial)
@@ -181,33 +229,46 @@ def _is_current(out_dir: Path, source: FmuSource, digest: str) -> bool:
     return fmu.exists() and stamp.exists() and stamp.read_text() == digest
 
 
-def stale_fmus(out_dir: str | os.PathLike = "build", sources: dict | None = None) -> list[str]:
+def _chosen(sources: dict | None, fmi_version: int) -> tuple:
+    return SOURCES_BY_VERSION[fmi_version] if sources is None else tuple(sources.values())
+
+
+def stale_fmus(out_dir: str | os.PathLike = "build", sources: dict | None = None,
+               fmi_version: int = 2) -> list[str]:
     """The file names of the FMUs of ``sources`` (role -> :class:`FmuSource`; default the
-    paper's pair, :data:`SOURCES`) missing in ``out_dir`` or built from other sources;
-    empty when all are up to date."""
-    out_dir = Path(out_dir)
-    chosen = SOURCES if sources is None else tuple(sources.values())
-    return [f"{s.name}.fmu" for s in chosen if not _is_current(out_dir, s, _source_digest(s))]
+    paper's pair of ``fmi_version``, :data:`SOURCES_BY_VERSION`) missing in their folder of
+    ``out_dir`` (:func:`version_dir`) or built from other sources; empty when all are up to
+    date."""
+    version_dir(out_dir, fmi_version)  # an unknown version: ValueError
+    return [f"{s.name}.fmu" for s in _chosen(sources, fmi_version)
+            if not _is_current(version_dir(out_dir, s.fmi_version), s, _source_digest(s))]
 
 
-def build_notice(out_dir: str | os.PathLike = "build", sources: dict | None = None) -> str | None:
+def build_notice(out_dir: str | os.PathLike = "build", sources: dict | None = None,
+                 fmi_version: int = 2) -> str | None:
     """What a command says before it builds the FMUs (a build takes seconds and prints
     nothing itself), or ``None`` when they are up to date."""
-    stale = stale_fmus(out_dir, sources)
+    stale = stale_fmus(out_dir, sources, fmi_version)
     if not stale:
         return None
-    return (f"building {' and '.join(stale)} into {out_dir} (first use, or their sources "
-            "changed; a few seconds) ...")
+    version = max(s.fmi_version for s in _chosen(sources, fmi_version))
+    kind = " (FMI 3.0)" if version == 3 else ""
+    return (f"building {' and '.join(stale)}{kind} into {version_dir(out_dir, version)} "
+            "(first use, or their sources changed; a few seconds) ...")
 
 
-def build_fmus(out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:
-    """Build both FMUs; returns ``{"controller": path, "plant": path}``."""
-    return {"controller": build_fmu(CONTROLLER, out_dir, force),
-            "plant": build_fmu(PLANT, out_dir, force)}
+def build_fmus(out_dir: str | os.PathLike = "build", force: bool = False,
+               fmi_version: int = 2) -> dict[str, Path]:
+    """Build both FMUs of ``fmi_version`` (2: into ``out_dir``, 3: into ``out_dir/fmi3``);
+    returns ``{"controller": path, "plant": path}``."""
+    version_dir(out_dir, fmi_version)  # an unknown version: ValueError
+    controller, plant = SOURCES_BY_VERSION[fmi_version]
+    return {"controller": build_fmu(controller, out_dir, force),
+            "plant": build_fmu(plant, out_dir, force)}
 
 
 # -- the controller for N axes, the URDF robot plant ------------------------------------------
-def controller_source(units, names=None) -> FmuSource:
+def controller_source(units, names=None, fmi_version: int = 2) -> FmuSource:
     """The controller FMU for the task axes of ``units`` (per axis ``"m"``: a length, or
     ``"rad"``: an angle; :mod:`fmu_common.axes`).
 
@@ -220,15 +281,18 @@ def controller_source(units, names=None) -> FmuSource:
     names : sequence of str, optional
         The axes' names in the variables' descriptions (default
         :func:`fmu_common.axes.default_names`).
+    fmi_version : {2, 3}
+        The FMU's FMI version (the same mapping: vectors of N entries or arrays of N).
     """
     from fmu_common.axes import SCARA, AxisLayout, default_names
 
     units = tuple(units)
     layout = AxisLayout(units, tuple(names) if names is not None else default_names(units))
+    base = SOURCES_BY_VERSION[fmi_version][0]
     if layout == SCARA:
-        return CONTROLLER
+        return base
     from dataclasses import replace
-    return replace(CONTROLLER, name=f"{CONTROLLER.name}_{layout.n}axes", config=layout.to_json())
+    return replace(base, name=f"{base.name}_{layout.n}axes", config=layout.to_json())
 
 
 ROBOT_DOCUMENTATION = ROOT / "plant" / "robot_documentation"
@@ -293,16 +357,29 @@ def structural_robot(robot):
     return RobotParameters(end_effector=robot.end_effector)
 
 
-def sources_for(scenario) -> dict[str, FmuSource]:
+def sources_for(scenario, fmi_version: int = 2) -> dict[str, FmuSource]:
     """``{"controller": ..., "plant": ...}``: the FMUs ``scenario`` runs on (the paper's pair
-    for the SCARA; the controller of its axes and the ``RobotPlant`` of its robot)."""
+    for the SCARA; the controller of its axes and the ``RobotPlant`` of its robot).
+
+    Raises
+    ------
+    ValueError
+        ``fmi_version = 3`` for a robot scenario: the ``RobotPlant`` FMU is FMI 2.0 only.
+    """
+    version_dir("build", fmi_version)  # an unknown version: ValueError
     if scenario.plant == "scara":
-        return {"controller": CONTROLLER, "plant": PLANT}
+        return dict(zip(("controller", "plant"), SOURCES_BY_VERSION[fmi_version]))
+    if fmi_version != 2:
+        raise ValueError(f"FMI {fmi_version}.0: the RobotPlant FMU of a robot scenario "
+                         f"(plant = {scenario.plant!r}) is built as FMI 2.0 only; run it with "
+                         "FMI 2.0 (the default)")
     return {"controller": controller_source(scenario.units, scenario.axis_names),
             "plant": robot_plant_source(structural_robot(scenario.robot))}
 
 
-def build_for(scenario, out_dir: str | os.PathLike = "build", force: bool = False) -> dict[str, Path]:
-    """Build the two FMUs of ``scenario`` (:func:`sources_for`) into ``out_dir``; returns
-    ``{"controller": path, "plant": path}``."""
-    return {role: build_fmu(source, out_dir, force) for role, source in sources_for(scenario).items()}
+def build_for(scenario, out_dir: str | os.PathLike = "build", force: bool = False,
+              fmi_version: int = 2) -> dict[str, Path]:
+    """Build the two FMUs of ``scenario`` (:func:`sources_for`) into ``out_dir`` (FMI 3.0:
+    ``out_dir/fmi3``); returns ``{"controller": path, "plant": path}``."""
+    return {role: build_fmu(source, out_dir, force)
+            for role, source in sources_for(scenario, fmi_version).items()}

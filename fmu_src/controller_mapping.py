@@ -1,0 +1,314 @@
+"""The controller FMU's FMI variables mapped onto the core -- written once, for FMI 2 and 3.
+
+All math is in :mod:`lic_controller`; :class:`ControllerMapping` only maps FMI variables onto
+it. The slave classes are this mapping on an FMI framework:
+``fmu_src/LearningImpedanceController.py`` (FMI 2.0, pythonfmu) and
+``fmu_src/LearningImpedanceController_fmi3.py`` (FMI 3.0, pythonfmu3), each with its
+version's adapter from :mod:`fmu_common` first. :class:`fmu_common.VariableTable` registers
+the variables in the version's form (``X[1..3]`` or the array ``X``); the FMI 3 FMU adds
+what only arrays can carry: the learned profile ``m_profile[3][N]`` and a warm start
+(``warm_start``, ``m_initial[3][N]``).
+
+The learned profile lives in the core's process-wide ``MemoryStore`` keyed by the instance
+name, so it survives ``fmi2Reset``/``fmi3Reset`` (which build a new object of the slave
+class) and ``FreeInstance`` + ``Instantiate``; with ``memory_file`` it survives the process.
+Because the name is the key, the FMU's native layer refuses a second live instance with a
+name in use (``exclusive_instance_name``), across both FMI versions (one store). A
+``doStep`` of ``k`` samples steps the core ``k`` times with the inputs held
+(:func:`fmu_common.protocol.samples_in_step`).
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from fmu_common import VariableTable, restore_variables, variable_values, vector
+from fmu_common.protocol import (ERROR, DefaultExperiment, Status, log_text, samples_in_step,
+                                 step_refusal)
+from fmu_common.state import set_state_or_refuse
+from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
+from lic_controller.memory import LearnedProfile, MemoryFileError, default_store
+from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
+                                       TrialGrid, paper_gains, paper_grid, paper_target_impedance)
+from lic_controller.reference import ReferenceTrajectory
+
+_LENGTH = ("m", "rad", "rad")
+_SPEED = ("m/s", "rad/s", "rad/s")
+_FORCE = ("N", "N.m", "N.m")
+_REFERENCE_FIELDS = ("z_start", "z_depth", "z_down_time", "z_up_time", "theta2_start",
+                     "theta2_end", "theta3_start", "theta3_end", "theta_move_time")
+_REFERENCE_UNITS = ("m", "m", "s", "s", "rad", "rad", "rad", "rad", "s")
+
+
+class ControllerMapping:
+    """FMI variables of the learning impedance controller -> :mod:`lic_controller`."""
+
+    author = "learning-impedance-control project"
+    description = ("Learning impedance controller of Cheah & Wang: law (13), compensator (16), "
+                   "learned feedforward (14) that persists across fmi2Reset")
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=3600.0 / 244.0,
+                                           step_size=1.0 / 244.0)
+    exclusive_instance_name = True  # the learned profile is kept under the instance name
+    instance_name_scope = "lic_controller.memory.default_store"  # one store for FMI 2 and 3
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        target, gains, grid = paper_target_impedance(), paper_gains(), paper_grid()
+        # parameters
+        self.M_m, self.C_m, self.K_m = (target.inertia.copy(), target.damping.copy(),
+                                        target.stiffness.copy())
+        self.k1, self.a = gains.k1.copy(), gains.a.copy()
+        self.alpha, self.beta = gains.alpha.copy(), gains.beta.copy()
+        self.lead = gains.lead
+        self.step_size = grid.step_size
+        self.samples = grid.samples
+        self.learning = True
+        self.use_builtin_reference = True
+        self.memory_file = ""
+        self.fresh_start = False
+        self.warm_start = False      # FMI 3: start from m_initial (a warm start)
+        self._m_initial = None
+        self.torque_limit = [0.0] * 3
+        self.divergence_bound = [0.0] * 3
+        self.saturated_samples = 0
+        reference = ReferenceTrajectory()
+        self.reference = {name: getattr(reference, name) for name in _REFERENCE_FIELDS}
+        # inputs and outputs
+        self.X = [0.0] * 3
+        self.Xdot = [0.0] * 3
+        self.F = [0.0] * 3
+        self.X_d = list(reference.initial_position())
+        self.Xdot_d = [0.0] * 3
+        self.T = [0.0] * 3
+        self.z = [0.0] * 3
+        self.m = [0.0] * 3
+        self.trial = 0
+        self.core = None
+
+        v = VariableTable(self)
+        self._variables = v
+        for name, desc, units in (
+                ("X", "measured position X{i} of {axis}", _LENGTH),
+                ("Xdot", "measured velocity dX{i}/dt of {axis}", _SPEED),
+                ("F", "measured contact force F{i} on {axis}", _FORCE),
+                ("X_d", "reference position X_d{i} of {axis} (used when use_builtin_reference=false)", _LENGTH),
+                ("Xdot_d", "reference velocity dX_d{i}/dt of {axis} (used when use_builtin_reference=false)", _SPEED)):
+            v.real_vector(name, (lambda n=name: getattr(self, n)), causality="input",
+                          description=desc, units=units)
+        v.real_vector("T", lambda: self.T, causality="output", units=_FORCE,
+                      description="task-space force/torque T{i} of (13) on {axis}, held over the sample")
+        v.real_vector("z", lambda: self.z, causality="output", units=_SPEED,
+                      description="intermediate error z{i} of (15) on {axis}")
+        v.real_vector("m", lambda: self.m, causality="output", units=_FORCE,
+                      description="learned feedforward m_k{i} in use (14) on {axis}")
+        v.integer("trial", lambda: self.trial, causality="output",
+                  description="index of the current trial: trials completed on this memory before it")
+        v.integer("saturated_samples", lambda: self.saturated_samples, causality="output",
+                  description="samples of this trial in which T was saturated to torque_limit")
+        for name, desc, units in (
+                ("M_m", "target inertia M_m{i} of (7)/(32), > 0", ("kg", "kg.m2", "kg.m2")),
+                ("C_m", "target damping C_m{i} of (7)/(32), > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
+                ("K_m", "target stiffness K_m{i} of (7)/(32), > 0", ("N/m", "N.m/rad", "N.m/rad")),
+                ("k1", "feedback gain k1{i} of (22), K_v = K_y = k1, > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
+                ("a", "position weight a{i} of (15), K_p = a k1, > 0", ("1/s",) * 3),
+                ("alpha", "compensator pole alpha{i} of (16), > 0", ("1/s",) * 3),
+                ("beta", "learning rate beta{i} of (14), in (0, 2)", (None,) * 3)):
+            v.real_vector(name, (lambda n=name: getattr(self, n)), causality="parameter",
+                          description=desc, units=units)
+        v.integer("lead", lambda: self.lead, self._setter("lead"), causality="parameter",
+                  description="lead of the learning update in samples: m_k+1[j] = m_k[j] + beta k1 z_k[j+lead], >= 0")
+        v.real("step_size", lambda: self.step_size, self._setter("step_size"), causality="parameter",
+               unit="s", description="sample period h of the trial grid; a doStep of k h steps k samples "
+                                     "with the inputs held (k a whole number)")
+        v.integer("samples", lambda: self.samples, self._setter("samples"), causality="parameter",
+                  structural=True,
+                  description="samples N per trial; the update (14) is committed after sample N-1")
+        v.boolean("learning", lambda: self.learning, self._setter("learning"), causality="parameter",
+                  description="apply the learning update (14) at the end of each complete trial")
+        v.boolean("use_builtin_reference", lambda: self.use_builtin_reference,
+                  self._setter("use_builtin_reference"), causality="parameter",
+                  description="use the built-in reference (33) instead of the inputs X_d, Xdot_d")
+        v.string("memory_file", lambda: self.memory_file, self._setter("memory_file"),
+                 causality="parameter",
+                 description="optional file that keeps the learned profile across processes (empty: none)")
+        v.boolean("fresh_start", lambda: self.fresh_start, self._setter("fresh_start"),
+                  causality="parameter",
+                  description="start from m_0 = 0: move memory_file to memory_file.<date>-<time>.bak "
+                              "(once per instance name and file in a process; later resets keep learning)")
+        v.real_vector("torque_limit", lambda: self.torque_limit, causality="parameter", units=_FORCE,
+                      description="saturate |T{i}| on {axis} to this (and clip m to it), >= 0; 0: no limit")
+        v.real_vector("divergence_bound", lambda: self.divergence_bound, causality="parameter",
+                      units=_LENGTH,
+                      description="stop the trial (not committed) when |X_d{i} - X{i}| on {axis} "
+                                  "exceeds this, >= 0; 0: no bound")
+        for name, unit in zip(_REFERENCE_FIELDS, _REFERENCE_UNITS):
+            v.real(f"reference.{name}", (lambda n=name: self.reference[n]),
+                   (lambda value, n=name: self.reference.__setitem__(n, value)),
+                   causality="parameter", unit=unit,
+                   description=f"built-in reference (33): {name}")
+        if v.fmi_version >= 3:  # arrays: the profile as a whole, read or set in one call
+            v.real_array("m_profile", self._profile_values, causality="output",
+                         shape=(3, "samples"), initial="calculated", in_state=False,
+                         description="the learned feedforward m_k of (14) for the next trial, "
+                                     "[axis][sample] (axes z1, theta2, theta3 in N, N.m, N.m): "
+                                     "the profile in use until the trial's last sample, then "
+                                     "the committed m_k+1")
+            v.boolean("warm_start", lambda: self.warm_start, self._setter("warm_start"),
+                      causality="parameter",
+                      description="start from m_initial instead of the profile kept under the "
+                                  "instance name (memory_file is moved aside as with "
+                                  "fresh_start; once per instance name and file in a process)")
+            v.real_array("m_initial", self._initial_values, self._set_initial,
+                         causality="parameter", shape=(3, "samples"),
+                         description="the feedforward a warm start begins with, [axis][sample] "
+                                     "(N, N.m, N.m); used when warm_start = true")
+        signals = ("X", "Xdot", "F", "X_d", "Xdot_d")
+        v.fast_access(outputs={n: n for n in signals + ("T", "z", "m")},
+                      inputs={n: n for n in signals})
+
+    def log(self, msg, status=Status.ok, category=None, debug=None):
+        super().log(log_text(self, msg), status, category)  # '%' for pythonfmu's binary
+
+    def _setter(self, name):
+        return lambda value: setattr(self, name, value)
+
+    # -- the FMI 3 arrays -------------------------------------------------------------------
+    def _profile_values(self) -> list:
+        """``m_profile``: [axis][sample], flat in row-major order."""
+        core = self.core
+        if core is None:
+            return [0.0] * (3 * int(self.samples))
+        profile = core.committed_profile if core.completed else core.profile
+        return profile.feedforward.T.ravel().tolist()
+
+    def _initial_values(self) -> list:
+        values = self._m_initial
+        n = 3 * int(self.samples)
+        return list(values) if values is not None and len(values) == n else [0.0] * n
+
+    def _set_initial(self, values) -> None:
+        self._m_initial = [float(x) for x in values]
+
+    def _apply_warm_start(self, grid: TrialGrid, gains: LearningGains) -> str | None:
+        """Make ``m_initial`` the committed profile of this instance name (once per name and
+        memory file in the process, like ``fresh_start``); the old memory file is moved aside.
+        Returns where it went, or ``None``."""
+        key, file = self.instance_name, self.memory_file
+        if default_store.started_fresh(key, file):
+            return None
+        values = np.asarray(self._initial_values(), dtype=float)
+        if values.size != 3 * grid.samples or not np.all(np.isfinite(values)):
+            raise ParameterError("m_initial", f"{values.size} values", f"3 x samples = "
+                                 f"{3 * grid.samples} finite values")
+        moved = default_store.start_fresh(key, file)
+        profile = LearnedProfile(values.reshape(3, grid.samples).T.copy(), grid.step_size, 0, 0,
+                                 gains.record())
+        default_store.commit(key, profile, file)
+        return moved
+
+    # -- FMI ------------------------------------------------------------------------------
+    def exit_initialization_mode(self):
+        try:
+            target = TargetImpedance(self.M_m, self.C_m, self.K_m)
+            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead)
+            grid = TrialGrid(self.step_size, self.samples)
+            limits = SafetyLimits(self.torque_limit, self.divergence_bound)
+            if not isinstance(self.memory_file, str):
+                raise ParameterError("memory_file", self.memory_file, "a path or an empty string")
+            reference = ReferenceTrajectory(**self.reference) if self.use_builtin_reference else None
+            warm_moved = self._apply_warm_start(grid, gains) if self.warm_start else None
+            self.core = ControllerCore(target, gains, grid, reference=reference,
+                                       learning=self.learning, key=self.instance_name,
+                                       memory_file=self.memory_file, limits=limits,
+                                       fresh_start=bool(self.fresh_start) and not self.warm_start)
+        except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
+            # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
+            # the slave twice (host SIGSEGV after a few). The error is logged; the native layer
+            # answers fmi2Error (ERROR), pythonfmu fmi2OK; every doStep then answers
+            # fmi2Discard with the message.
+            self.core = None
+            self.init_error = f"{type(exc).__name__}: {exc}" if not isinstance(
+                exc, (ParameterError, MemoryFileError)) else str(exc)
+            self.log(self.init_error, Status.error)
+            return ERROR
+        self.init_error = None
+        moved = self.core.moved_memory_file or warm_moved
+        if moved:
+            self.log(f"{'warm' if self.warm_start else 'fresh'} start: the old memory file is now "
+                     f"{moved!r}", Status.ok)
+        for warning in self.core.warnings:
+            self.log(warning, Status.warning)
+        self.trial = self.core.trial_index
+        self.m = list(self.core.m)
+
+    def terminate(self):
+        default_store.release(self.instance_name)  # the memory file's lock, for other processes
+
+    def do_step(self, current_time, step_size):
+        core = self.core
+        if core is None:
+            self.log(f"doStep: the controller is not initialised: "
+                     f"{getattr(self, 'init_error', None) or 'exitInitializationMode was not called'}",
+                     Status.error)
+            return False
+        # a step of k samples (within 0.5 ns per sample: an engine whose clock counts whole
+        # nanoseconds, libcosim, rounds h) steps the core k times with the inputs held
+        samples = samples_in_step(step_size, core.grid.step_size)
+        if samples is None:
+            self.log(step_refusal(step_size, core.grid.step_size), Status.error)
+            return ERROR
+        x, xdot, force = self.X, self.Xdot, self.F
+        reference = () if self.use_builtin_reference else (self.X_d, self.Xdot_d)
+        try:
+            for _ in range(samples):
+                T, z, m = core.step(x, xdot, force, *reference)
+                if core.saturated:
+                    self.saturated_samples = core.saturated_samples
+                    if core.saturated_samples == 1:
+                        self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
+                                 f"torque_limit = {core.limits.torque_limit.tolist()} (reported once "
+                                 f"a trial; see the output saturated_samples)", Status.warning)
+        except SignalError as exc:
+            self.log(f"doStep at t = {current_time!r}: {exc}", Status.error)
+            return False
+        except (MemoryFileError, OSError) as exc:  # committing the trial to the memory file
+            self.log(f"doStep at t = {current_time!r}: the trial's end could not be committed: "
+                     f"{exc}", Status.error)
+            return False
+        except Exception as exc:  # noqa: BLE001 - an exception would crash pythonfmu's binary
+            self.log(f"doStep at t = {current_time!r}: {type(exc).__name__}: {exc}", Status.error)
+            return False
+        self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
+        if core.completed:
+            self.trial = core.trial_index + 1
+        return True
+
+    # -- FMU state: canGetAndSetFMUstate, canSerializeFMUstate (JSON, see fmu_common.state) --
+    def _get_fmu_state(self):
+        """The variables' values and the core's state (compensator ``y``, sample index, the
+        trial's recorded ``z``, the learned profile in use and the trial counters)."""
+        core = None if self.core is None else self.core.get_state()
+        return {"variables": variable_values(self), "trial": int(self.trial), "core": core}
+
+    def _set_fmu_state(self, state):
+        return set_state_or_refuse(self, state)  # fmu_common.state: ERROR if unusable
+
+    def _restore_state(self, state):
+        values = state["variables"]
+        restore_variables(self, values)
+        if state["core"] is None:
+            self.core = None
+        else:
+            if self.core is None:  # a new instance: build the core from the restored parameters
+                fresh, warm = getattr(self, "fresh_start", False), getattr(self, "warm_start", False)
+                self.fresh_start = self.warm_start = False  # restoring never starts afresh
+                try:
+                    self.exit_initialization_mode()
+                finally:
+                    self.fresh_start, self.warm_start = fresh, warm
+                if self.core is None:
+                    raise ValueError(self.init_error)
+            self.core.set_state(state["core"])
+        self.T, self.z, self.m = (vector(values, name) for name in ("T", "z", "m"))
+        self.trial = int(state["trial"])
+        if "saturated_samples" in values:
+            self.saturated_samples = int(values["saturated_samples"])
