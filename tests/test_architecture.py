@@ -20,7 +20,7 @@ LAYERS = {
     # and the layers below its own, never one beside or above
     "lic.sensors": -1,   # the [sensors] section read into the sensor models (lic.scenario uses it)
     "lic.lazy": 0, "lic.host_path": 0, "lic.scenario": 0, "lic.trial": 0,
-    "lic.metrics": 1, "lic.build": 1, "lic.robots": 1,
+    "lic.metrics": 1, "lic.build": 1, "lic.robots": 1, "lic.fmi3": 1,
     "lic.master": 2, "lic.reference_run": 2, "lic.analysis": 2,
     "lic.engines": 3, "lic.results": 3,
     "lic.plots": 4, "lic.ssp": 4,  # files for other tools, written whole by lic.results.atomic

@@ -124,17 +124,18 @@ def _announce_build(args) -> None:
             engine = read_summary(args.resume).get("engine", "fmu")
         except ResultsError:
             return                      # the command itself says what is wrong
-    if engine != "fmu":
+    if engine != "fmu" or (args.command == "export-ssp" and getattr(args, "fmi", 2) != 2):
         return
     from .build import build_notice, sources_for
+    fmi = getattr(args, "fmi", 2)
     sources = None
     if getattr(args, "config", None):
         try:                            # the FMUs of the scenario (a robot's, N axes)
             from .scenario import load_scenario
-            sources = sources_for(load_scenario(args.config))
+            sources = sources_for(load_scenario(args.config), fmi)
         except Exception:               # noqa: BLE001 - the command itself says what is wrong
             return
-    notice = build_notice(args.build_dir, sources)
+    notice = build_notice(args.build_dir, sources, fmi)
     if notice:
         print(f"lic {args.command}: {notice}", file=sys.stderr, flush=True)
 

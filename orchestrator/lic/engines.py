@@ -231,17 +231,22 @@ class FmuEngine:
     accept_other_gains : bool
         Go on from a memory learned with other gains or another Q-filter (the controller's
         parameter of that name; ``lic run --force``).
+    fmi_version : {2, 3}
+        Which FMUs: FMI 2.0 (default) or FMI 3.0 (the same cores and mapping; the same
+        results bit for bit).
     """
 
     name = "fmu"
 
     def __init__(self, scenario: Scenario, name: str, memory_file: str = "",
-                 build_dir: str | os.PathLike = "build", accept_other_gains: bool = False):
+                 build_dir: str | os.PathLike = "build", accept_other_gains: bool = False,
+                 fmi_version: int = 2):
         from lic_controller.memory import default_store
 
         self.scenario, self.key, self.memory_file = scenario, name, memory_file
         self.build_dir = build_dir
         self.accept_other_gains = bool(accept_other_gains)
+        self.fmi_version = fmi_version
         self.store = default_store   # the FMU instance finds its profile here by name
         self.cosim = None
         self._fmi_code = _fmi_code()
@@ -255,7 +260,7 @@ class FmuEngine:
         from .master import CoSimulation
 
         _check_plant(self.scenario)
-        paths = build_for(self.scenario, self.build_dir)
+        paths = build_for(self.scenario, self.build_dir, fmi_version=self.fmi_version)
         try:
             with self.interrupts.hold() if self.interrupts is not None else nullcontext():
                 self.cosim = CoSimulation(paths["controller"], paths["plant"],
@@ -308,9 +313,9 @@ class FmuEngine:
         the FMUs can be interrupted at once).
         """
         if self._unsafe is None:
-            prefixes, codes, host, lic_dir, log_code, slave_base = self._fmi_code
+            prefixes, codes, host, lic_dir, log_code, slave_bases = self._fmi_code
             prefixes += tuple(os.path.dirname(inspect.getfile(cls)) + os.sep
-                              for cls in _subclasses(slave_base))
+                              for base in slave_bases for cls in _subclasses(base))
             self._unsafe = (prefixes, codes, host, lic_dir, log_code)
         prefixes, codes, host, lic_dir, log_code = self._unsafe
         if _in_code(frame, prefixes, codes):
@@ -326,15 +331,18 @@ def _fmi_code() -> tuple:
     import fmpy
     import fmu_common
     import pythonfmu
+    import pythonfmu3
+    from pythonfmu3.fmi3slave import Fmi3SlaveBase
 
     from . import master
 
     prefixes, codes = _memory_code()
     prefixes += (os.path.dirname(pythonfmu.__file__) + os.sep,
-                 os.path.dirname(fmu_common.__file__) + os.sep, "<lic ")
+                 os.path.dirname(pythonfmu3.__file__) + os.sep,
+                 os.path.dirname(fmu_common.__file__) + os.sep, "<lic ", "<fmu_common")
     host = (os.path.dirname(fmpy.__file__) + os.sep, master.__file__)
     return (prefixes, codes, host, os.path.dirname(__file__) + os.sep,
-            master._LogRouter._log.__code__, pythonfmu.Fmi2Slave)
+            master._LogRouter._log.__code__, (pythonfmu.Fmi2Slave, Fmi3SlaveBase))
 
 
 def _subclasses(cls) -> set:

@@ -149,6 +149,8 @@ class RunOptions:
         summary) instead of refusing it.
     warnings : sequence of str
         Recorded in the summary's ``warnings``.
+    fmi_version : {2, 3}
+        The FMUs of the ``"fmu"`` engine: FMI 2.0 (default) or FMI 3.0 (docs/fmi3.md).
     """
 
     trials: int | None = None
@@ -170,6 +172,7 @@ class RunOptions:
     plots: bool = True
     force: bool = False
     warnings: Sequence[str] = ()
+    fmi_version: int = 2
 
 
 _OPTION_NAMES = frozenset(f.name for f in fields(RunOptions))
@@ -259,7 +262,8 @@ class LearningRun:
         self.name = options.controller_name or f"controller-{os.getpid()}-{time.monotonic_ns()}"
         if options.engine == FmuEngine.name:
             self.engine = FmuEngine(scenario, self.name, options.memory_file, options.build_dir,
-                                    accept_other_gains=options.force)
+                                    accept_other_gains=options.force,
+                                    fmi_version=options.fmi_version)
         else:
             self.engine = InProcessEngine(scenario, self.name, options.memory_file,
                                           accept_other_gains=options.force)

@@ -23,7 +23,9 @@ models off the two are equal and the controller gets the true outputs directly.
 The hot loop calls the FMUs' ``fmi2GetReal``/``fmi2SetReal``/``fmi2DoStep`` through ctypes
 directly, with ready-made arguments: the value-reference arrays and pointers into the rows
 of one record buffer, so each value goes from one FMU to the other and into the trial's
-record without becoming a Python object; every status is checked.
+record without becoming a Python object; every status is checked. An FMI 3.0 FMU gets the
+same loop through its adapter, :class:`lic.fmi3.Fmu3` (arrays for the vectors,
+``fmi3GetFloat64``/``fmi3SetFloat64``/``fmi3DoStep`` in the loop's call shapes).
 """
 from __future__ import annotations
 
@@ -121,12 +123,21 @@ def _vrs(md, names):
     return [by_name[n] for n in names]
 
 
+def _open_fmu(path, instance_name: str, logger: _Logger):
+    """The FMU's adapter for its FMI version: :class:`_Fmu` (2.0) or :class:`lic.fmi3.Fmu3`."""
+    md = read_model_description(str(path))
+    if str(md.fmiVersion).startswith("3"):
+        from .fmi3 import Fmu3
+        return Fmu3(path, instance_name, logger, md, error=CoSimulationError)
+    return _Fmu(path, instance_name, logger, md)
+
+
 class _Fmu:
     """One FMU instance with fast access to a few variables."""
 
-    def __init__(self, path, instance_name: str, logger: _Logger):
+    def __init__(self, path, instance_name: str, logger: _Logger, md=None):
         self.path = str(path)
-        self.md = read_model_description(self.path)
+        self.md = md if md is not None else read_model_description(self.path)
         self.unzipdir = extract(self.path)
         self.instance_name = instance_name
         self.logger = logger
@@ -387,9 +398,9 @@ class CoSimulation:
         self.memory_file = memory_file
         self.accept_other_gains = bool(accept_other_gains)
         self.logger = _Logger()
-        self.controller = _Fmu(controller_fmu, controller_name, self.logger)
+        self.controller = _open_fmu(controller_fmu, controller_name, self.logger)
         try:
-            self.plant = _Fmu(plant_fmu, plant_name, self.logger)
+            self.plant = _open_fmu(plant_fmu, plant_name, self.logger)
         except Exception:
             self.controller.close()
             raise

@@ -1,19 +1,22 @@
-"""``lic build``: build the controller and plant FMUs (the paper's pair, or for N task axes)."""
+"""``lic build``: build the controller and plant FMUs (the paper's pair, or for N task axes;
+FMI 2.0, FMI 3.0 or both)."""
 from __future__ import annotations
 
-from . import deprecated_option
+from . import deprecated_option, fmi_versions
 
 
 def register(sub):
     p = sub.add_parser("build", help="build the controller and plant FMUs",
-                       description="Build the FMUs with pythonfmu (skipped when their sources "
-                                   "have not changed, unless --force): by default "
-                                   "LearningImpedanceController.fmu (3 axes) and ScaraPlant.fmu; "
-                                   "with --axes N the controller for N task axes "
+                       description="Build the FMUs with pythonfmu (FMI 2.0, into the build "
+                                   "folder) and/or pythonfmu3 (FMI 3.0, into its fmi3/ subfolder); "
+                                   "skipped when their sources have not changed, unless --force: "
+                                   "by default LearningImpedanceController.fmu (3 axes) and "
+                                   "ScaraPlant.fmu; with --axes N the controller for N task axes "
                                    "(LearningImpedanceController_<N>axes.fmu) and, for a robot's "
-                                   "task space of 6 axes, RobotPlant.fmu (example-robot-data's "
-                                   "UR5; needs pip install pin example-robot-data); with "
-                                   "--config the two FMUs a scenario runs on.")
+                                   "task space of 6 axes, RobotPlant.fmu (FMI 2.0 only; "
+                                   "example-robot-data's UR5; needs pip install pin "
+                                   "example-robot-data); with --config the two FMUs a scenario "
+                                   "runs on.")
     p.add_argument("--build-dir", metavar="DIR", default="build",
                    help="where the FMUs are built, as in the other commands (default: build)")
     deprecated_option(p, "--out", "--build-dir", dest="build_dir", metavar="DIR")
@@ -25,23 +28,32 @@ def register(sub):
     p.add_argument("--config", metavar="FILE",
                    help="build the controller and plant of this scenario file instead")
     p.add_argument("--force", action="store_true", help="rebuild even if up to date")
+    p.add_argument("--fmi", type=fmi_versions, default=(2,), metavar="2|3|2,3",
+                   help="FMI version(s) to build: 2 (FMI 2.0, default), 3 (FMI 3.0, into "
+                        "BUILD_DIR/fmi3), or 2,3")
     p.set_defaults(func=run)
 
 
-def sources(args) -> dict:
-    """The FMUs the options ask for, ``{role: FmuSource}``."""
+def sources(args, fmi_version: int = 2) -> dict:
+    """The FMUs the options ask for, ``{role: FmuSource}``, of ``fmi_version``."""
     from lic_controller.parameters import ParameterError
 
-    from lic.build import CONTROLLER, PLANT, controller_source, robot_plant_source, sources_for
+    from lic.build import (SOURCES_BY_VERSION, controller_source, robot_plant_source,
+                           sources_for)
 
     if args.config:
         if args.axes is not None or args.units:
             raise ParameterError("--config", args.config, "alone: the scenario gives the axes "
                                                           "(no --axes, --units)")
         from lic.scenario import load_scenario
-        return sources_for(load_scenario(args.config))
+        scenario = load_scenario(args.config)
+        if fmi_version != 2 and scenario.plant != "scara":
+            raise ParameterError("--fmi", fmi_version, "2 for a robot scenario (the RobotPlant "
+                                                       "FMU is FMI 2.0 only)")
+        return sources_for(scenario, fmi_version)
+    controller, plant = SOURCES_BY_VERSION[fmi_version]
     if args.axes is None and not args.units:
-        return {"controller": CONTROLLER, "plant": PLANT}
+        return {"controller": controller, "plant": plant}
     units = [u.strip() for u in args.units.split(",")] if args.units else None
     n = args.axes if args.axes is not None else len(units)
     if not isinstance(n, int) or not 1 <= n <= 1000:
@@ -50,27 +62,29 @@ def sources(args) -> dict:
         units = ["m", "rad", "rad"] if n == 3 else ["m"] * min(3, n) + ["rad"] * max(0, n - 3)
     if len(units) != n or any(u not in ("m", "rad") for u in units):
         raise ParameterError("--units", args.units, f"{n} comma-separated units, each m or rad")
-    out = {"controller": controller_source(units)}
+    out = {"controller": controller_source(units, fmi_version=fmi_version)}
     if tuple(units) == ("m", "rad", "rad"):
-        out["plant"] = PLANT
-    elif tuple(units) == ("m",) * 3 + ("rad",) * 3:
+        out["plant"] = plant
+    elif tuple(units) == ("m",) * 3 + ("rad",) * 3 and fmi_version == 2:
         out["plant"] = robot_plant_source()
     return out
 
 
 def run(args) -> int:
-    from lic.build import build_fmu, build_notice, stale_fmus
+    from lic.build import build_fmu, build_notice, stale_fmus, version_dir
 
-    chosen = sources(args)
-    stale = None if args.force else set(stale_fmus(args.build_dir, chosen))
-    if stale is None or stale:
-        print(f"lic build: {build_notice(args.build_dir, chosen) or f'rebuilding the FMUs in {args.build_dir} ...'}",
-              flush=True)
-    for role, source in chosen.items():
-        path = build_fmu(source, args.build_dir, force=args.force)
-        state = "up to date" if stale is not None and path.name not in stale else "built"
-        print(f"{role:10s} {path}  ({state})")
-    if "plant" not in chosen:
-        print("plant      none for these axes (the SCARA's: m,rad,rad; a 6-joint robot's: "
-              "m,m,m,rad,rad,rad; another robot: lic build --config FILE)")
+    for version in args.fmi:
+        chosen = sources(args, version)
+        stale = None if args.force else set(stale_fmus(args.build_dir, chosen))
+        if stale is None or stale:
+            print(f"lic build: {build_notice(args.build_dir, chosen) or f'rebuilding the FMUs in {version_dir(args.build_dir, version)} ...'}",
+                  flush=True)
+        for role, source in chosen.items():
+            path = build_fmu(source, args.build_dir, force=args.force)
+            state = "up to date" if stale is not None and path.name not in stale else "built"
+            label = f"{role} (FMI {version}.0)" if len(args.fmi) > 1 or version == 3 else role
+            print(f"{label:10s} {path}  ({state})")
+        if "plant" not in chosen:
+            print("plant      none for these axes (the SCARA's: m,rad,rad; a 6-joint robot's: "
+                  "m,m,m,rad,rad,rad, FMI 2.0; another robot: lic build --config FILE)")
     return 0

@@ -14,6 +14,8 @@ import signal
 import sys
 import time
 
+from . import fmi_version
+
 
 def register(sub):
     p = sub.add_parser("run", help="run repeated trials of a scenario (default: the paper's experiment)",
@@ -30,6 +32,9 @@ def register(sub):
                    help="master algorithm (default: the scenario's, gauss-seidel); jacobi "
                         "uses lead 2 unless the scenario sets one")
     p.add_argument("--build-dir", default="build", help="where the FMUs are built (default: build)")
+    p.add_argument("--fmi", type=fmi_version, default=2, metavar="2|3",
+                   help="the FMUs' FMI version with --engine fmu: 2 (FMI 2.0, default) or 3 (FMI 3.0, "
+                        "BUILD_DIR/fmi3; the same results bit for bit)")
     p.add_argument("--memory-file", default="", metavar="FILE",
                    help="controller memory file (keeps the learned profile across runs; "
                         "default: OUT/memory.json)")
@@ -145,7 +150,7 @@ def _resume(args) -> int:
                                       ("--out", args.out), ("--master", args.master),
                                       ("--engine", args.engine),
                                       ("--memory-file", args.memory_file),
-                                      ("--fresh", args.fresh),
+                                      ("--fresh", args.fresh), ("--fmi", args.fmi != 2),
                                       ("--series-every", args.series_every is not None)) if given]
     if clash:
         print(f"lic run: error: --resume goes on with the run as it was; it takes no "
@@ -214,11 +219,16 @@ def _new_run(args) -> int:
     engine = args.engine or "fmu"
     out = args.out or f"results/{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     memory_file = args.memory_file or os.path.join(out, "memory.json")
+    if args.fmi != 2 and engine != "fmu":
+        print(f"lic run: error: --fmi {args.fmi} chooses the FMUs of --engine fmu; the engine "
+              f"{engine} runs the cores without FMI", file=sys.stderr)
+        return 2
+    shown = f"{engine} (FMI 3.0)" if args.fmi == 3 else engine
 
     def on_start(run):
         print(f"scenario {scenario.name}: {plural(scenario.trials, 'trial')} of "
               f"{scenario.grid.samples} samples at {1.0 / scenario.grid.step_size:g} Hz, engine "
-              f"{engine}, master {scenario.master}" + "".join(f", {n}" for n in notes))
+              f"{shown}, master {scenario.master}" + "".join(f", {n}" for n in notes))
         print(f"memory file: {memory_file}" + (" (fresh start)" if args.fresh else ""))
         for warning in warnings + run.warnings:
             print(f"lic run: warning: {warning}", file=sys.stderr)
@@ -230,7 +240,7 @@ def _new_run(args) -> int:
                               memory_file=memory_file, on_trial=_on_trial, on_start=on_start,
                               fresh=args.fresh, overwrite=False, force=args.force,
                               series_every=args.series_every, plots=not args.no_plots,
-                              warnings=warnings)
+                              warnings=warnings, fmi_version=args.fmi)
     except RunInterrupted as exc:
         exc.out_dir = out
         raise
