@@ -76,7 +76,11 @@ class VariableTable3(VariableTable):
 
     def _register(self, var, in_state=True):
         var.in_state = in_state
+        setter = var.setter
         self.slave.register_variable(var)
+        # pythonfmu3 gives a variable without a setter one of its own when the slave has an
+        # attribute of its name (an output ``T``): outputs stay read-only
+        var.setter = setter
         return var
 
     def real(self, name, getter, setter=None, *, causality, description, unit=None,

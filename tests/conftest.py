@@ -66,3 +66,9 @@ TBB = use_wheel_tbb()
 def fmus(tmp_path_factory):
     """``{"controller": Path, "plant": Path}`` of freshly built FMUs."""
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+@pytest.fixture(scope="session")
+def fmus3(tmp_path_factory):
+    """``{"controller": Path, "plant": Path}`` of freshly built FMI 3.0 FMUs."""
+    return build_fmus(tmp_path_factory.mktemp("fmus3"), fmi_version=3)

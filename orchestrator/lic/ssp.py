@@ -180,9 +180,24 @@ def system_structure_xml(scenario: Scenario, controller_md, plant_md,
     return _document(root)
 
 
+FMI3_ENGINES = (
+    "no engine here that reads SSP runs the FMI 3.0 FMUs: SSP 1.0 connects scalar variables "
+    "and the FMI 3.0 FMUs exchange arrays (X, Xdot, F, T of three values); ecos (ecospy 0.7.2) "
+    "reads SSP and loads FMI 3.0 FMUs but reads and writes every variable as one value "
+    "(fmi3GetFloat64 with nValues = 1, which the FMUs refuse for an array); libcosim "
+    "(libcosimpy 0.0.6) and fmpy.ssp import FMI 2.0 FMUs only. fmpy imports the FMI 3.0 FMUs "
+    "(lic run --fmi 3, fmpy.fmi3.FMU3Slave, fmpy simulate); export the FMI 2.0 system with "
+    "lic export-ssp (docs/fmi3.md)")
+"""Why there is no SSP of the FMI 3.0 FMUs, and which engines import them."""
+
+
+class SspNotAvailable(ValueError):
+    """The system cannot be exported for the FMUs asked for (see :data:`FMI3_ENGINES`)."""
+
+
 def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = None,
                build_dir: str | os.PathLike = "build", memory_file: str = "",
-               learning: bool | None = None) -> Path:
+               learning: bool | None = None, fmi_version: int = 2) -> Path:
     """Write the ``.ssp`` of the controller + plant system for ``scenario``.
 
     Parameters
@@ -201,11 +216,17 @@ def export_ssp(scenario: Scenario, out: str | os.PathLike, fmus: dict | None = N
         Value of the controller's ``memory_file`` parameter in the set ("" for none).
     learning : bool, optional
         Value of the controller's ``learning`` parameter (default: the scenario's).
+    fmi_version : {2, 3}
+        2: the FMI 2.0 FMUs. 3 raises :class:`SspNotAvailable` (:data:`FMI3_ENGINES`).
 
     Returns
     -------
     Path of the written file.
     """
+    if fmi_version == 3:
+        raise SspNotAvailable(FMI3_ENGINES)
+    if fmi_version != 2:
+        raise ValueError(f"fmi_version must be 2 or 3, got {fmi_version!r}")
     if fmus is None:
         from .build import build_for
         fmus = build_for(scenario, build_dir)
