@@ -408,3 +408,23 @@ def test_ecos_loads_the_fmi3_fmus_but_reads_an_array_as_one_value(fmus3, tmp_pat
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Loading FMI version 3" in proc.stdout + proc.stderr
     assert "fmi3GetFloat64: nValues = 1, but the variables have 3 values: X (3)" in proc.stdout + proc.stderr
+
+
+# -- the example of docs/fmi3.md --------------------------------------------------------------
+def test_doc_example_runs(fmus3, tmp_path, monkeypatch):
+    import re
+    text = (ROOT / "docs" / "fmi3.md").read_text(encoding="utf-8")
+    examples = dict(re.findall(r"<!-- example: (\w+) -->\s*```python\n(.*?)```", text, re.S))
+    assert "fmpy3" in examples
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "fmi3").mkdir()
+    for role in ("controller", "plant"):
+        (tmp_path / "fmi3" / Path(fmus3[role]).name).symlink_to(fmus3[role])
+    default_store.forget("controller")
+    namespace: dict = {}
+    try:
+        exec(compile(examples["fmpy3"], "docs/fmi3.md:fmpy3", "exec"), namespace)
+    finally:
+        default_store.forget("controller")
+    assert namespace["trials_learned"] == 2
+    assert len(namespace["profile"]) == 3 * 3600 and max(map(abs, namespace["profile"])) > 1.0

@@ -139,6 +139,26 @@ def test_c_host_in_unpack_folders_with_odd_names(c_host3, fmus3, tmp_path, folde
     assert [int(line[0]) for line in host_lines(proc.stdout)] == [0, 1]
 
 
+@pytest.mark.parametrize("folder", ["p%20q", "ünï %41"])
+def test_fmpy_in_unpack_folders_with_odd_names(fmus3, tmp_path, folder):
+    """pythonfmu3's own library reads a %20 in the resource path as a space (the host hangs);
+    the native layer takes FMI 3's path as it is."""
+    from fmpy.fmi3 import FMU3Slave
+    where = tmp_path / folder
+    md = read_model_description(str(fmus3["controller"]))
+    name = f"odd-{uuid.uuid4().hex[:8]}"
+    fmu = FMU3Slave(guid=md.guid, unzipDirectory=extract(str(fmus3["controller"]), str(where)),
+                    instanceName=name, modelIdentifier=md.coSimulation.modelIdentifier)
+    fmu.instantiate()
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        controller_trial(fmu, vr, 20)
+        assert fmu.getInt32([vr["trial"]]) == [1]
+    finally:
+        fmu.freeInstance()
+        default_store.forget(name)
+
+
 def test_c_host_exits_cleanly(c_host3, controller3_dir, fmus3):
     for _ in range(3):
         proc = run_host3(c_host3, controller3_dir, fmus3["controller"], trials=2, steps=50)
