@@ -57,7 +57,7 @@ class VariableTable2(VariableTable):
         """Register ``name[1] .. name[n]`` onto the entries of the sequence ``array_getter()``.
 
         ``units`` is one unit per entry (``None`` for a dimensionless entry);
-        ``description`` may contain ``{i}`` (1-based index) and ``{axis}`` (z1, θ2, θ3).
+        ``description`` may contain ``{i}`` (1-based index) and ``{axis}`` (the axis' name, ``self.axes``).
         """
         settable = causality in ("input", "parameter") if settable is None else settable
         for i, unit in enumerate(units):
@@ -94,6 +94,23 @@ class VariableTable2(VariableTable):
                                              variability=_VARIABILITY[variability],
                                              description=description, getter=getter,
                                              setter=setter))
+
+    def boolean_vector(self, name, array_getter, n, *, causality, description,
+                       variability="fixed", array_text=None):
+        """Register ``name[1] .. name[n]``, one ``Boolean`` each, onto the entries of the list
+        ``array_getter()`` (``description`` may contain ``{i}`` and ``{axis}``;
+        ``array_text`` is the FMI 3 array's description)."""
+        settable = causality in ("input", "parameter")
+        for i in range(n):
+            def get(i=i):
+                return array_getter()[i]
+
+            def set_(value, i=i):
+                array_getter()[i] = bool(value)
+
+            self.boolean(f"{name}[{i + 1}]", get, set_ if settable else None, causality=causality,
+                         description=description.format(i=i + 1, axis=self.axes[i]),
+                         variability=variability)
 
     def string(self, name, getter, setter=None, *, causality, description, variability="fixed"):
         self.slave.register_variable(String(name, causality=_CAUSALITY[causality],

@@ -169,6 +169,27 @@ class VariableTable3(VariableTable):
             name, causality=_CAUSALITY[causality], variability=_VARIABILITY[variability],
             description=description, getter=getter, setter=setter))
 
+    def boolean_vector(self, name, array_getter, n, *, causality, description,
+                       variability="fixed", array_text=None):
+        """Register ``name`` as one ``Boolean`` array of ``n`` entries, read from and written
+        into the list ``array_getter()`` (in place); its description is
+        ``array_text`` if given (the entry template ``description`` without its
+        index does not always read well), else made from ``description``."""
+        settable = causality in ("input", "parameter")
+
+        def get():
+            return [bool(x) for x in array_getter()]
+
+        def set_(values):
+            array_getter()[:] = [bool(x) for x in values]
+
+        return self._register(Boolean(
+            name, causality=_CAUSALITY[causality], variability=_VARIABILITY[variability],
+            description=(f"{array_text}; entries {', '.join(self.axes[:n])}" if array_text
+                         else array_description(description, (None,) * n, n, self.axes)),
+            getter=get,
+            setter=set_ if settable else None, dimensions=[Dimension(start=str(n))]))
+
     def string(self, name, getter, setter=None, *, causality, description, variability="fixed"):
         return self._register(String(
             name, causality=_CAUSALITY[causality], variability=_VARIABILITY[variability],
@@ -194,8 +215,8 @@ class ExactFloat64(Float64):
         return element
 
 
-_GETTERS: dict = {}  # (slave class, value references) -> function(slave) -> list of values
-_SETTERS: dict = {}  # (slave class, value references) -> function(slave, values)
+_GETTERS: dict = {}  # (slave class, variable count, value references) -> function(slave) -> list of values
+_SETTERS: dict = {}  # (slave class, variable count, value references) -> function(slave, values)
 
 
 def _compile(index: dict, vrs: tuple, write: bool):
@@ -246,26 +267,26 @@ class Fmi3Adapter:
 
     def get_float64(self, vrs):
         """``Fmi3SlaveBase.get_float64`` with requests of vector variables served directly."""
-        key = (type(self), tuple(vrs))
+        key = (type(self), len(self.vars), tuple(vrs))   # one class, several axis counts
         function = _GETTERS.get(key)
         if function is None:
             if len(_GETTERS) > 1024:
                 _GETTERS.clear()
             function = _GETTERS.setdefault(
-                key, _compile(getattr(self, "_f64_read", {}), key[1], False) or False)
+                key, _compile(getattr(self, "_f64_read", {}), key[2], False) or False)
         if function is False:
             return Fmi3SlaveBase.get_float64(self, vrs)
         return function(self)
 
     def set_float64(self, vrs, values):
         """``Fmi3SlaveBase.set_float64`` with requests of vector variables served directly."""
-        key = (type(self), tuple(vrs))
+        key = (type(self), len(self.vars), tuple(vrs))   # one class, several axis counts
         function = _SETTERS.get(key)
         if function is None:
             if len(_SETTERS) > 1024:
                 _SETTERS.clear()
             function = _SETTERS.setdefault(
-                key, _compile(getattr(self, "_f64_write", {}), key[1], True) or False)
+                key, _compile(getattr(self, "_f64_write", {}), key[2], True) or False)
         if function is False:
             return Fmi3SlaveBase.set_float64(self, vrs, values)
         function(self, values)

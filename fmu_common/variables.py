@@ -60,6 +60,10 @@ class VariableTable:
       ``{i}`` (1-based index) and ``{axis}`` (the axis' name, :attr:`axes`);
     * ``integer(name, getter, setter=None, *, causality, description, variability=None,
       structural=False)``, ``boolean(...)``, ``string(...)``;
+    * ``boolean_vector(name, array_getter, n, *, causality, description,
+      array_text=None)`` -- ``n`` Booleans
+      onto the entries of the list ``array_getter()`` (FMI 2: ``name[1] .. name[n]``; FMI 3:
+      one ``Boolean`` array);
     * ``fast_access(outputs, inputs)`` -- the step's get/set of vector variables without
       the framework's per-variable dispatch (vector name -> the slave's attribute);
     * FMI 3 only: ``real_array(name, getter, setter=None, *, causality, description, shape,

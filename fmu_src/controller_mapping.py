@@ -16,12 +16,22 @@ Because the name is the key, the FMU's native layer refuses a second live instan
 name in use (``exclusive_instance_name``), across both FMI versions (one store). A
 ``doStep`` of ``k`` samples steps the core ``k`` times with the inputs held
 (:func:`fmu_common.protocol.samples_in_step`).
+
+The number of task axes and their kinds (length or angle: the variables' units) are the
+build's (``lic build --axes N``, :mod:`fmu_common.axes`), for both FMI versions: a vector has
+N entries (FMI 2: ``X[1] .. X[N]``; FMI 3: an array of N), the profile arrays are
+``[N][samples]``; without them the FMU has the SCARA's three axes. The built-in reference
+is the paper's (33) (``reference.*``, three axes only) or waypoints per axis
+(``reference.waypoints``, :mod:`lic_controller.waypoints`).
 """
 from __future__ import annotations
+
+import json
 
 import numpy as np
 
 from fmu_common import VariableTable, restore_variables, variable_values, vector
+from fmu_common.axes import read_layout
 from fmu_common.protocol import (ERROR, DefaultExperiment, Status, log_text, samples_in_step,
                                  step_refusal)
 from fmu_common.state import set_state_or_refuse
@@ -30,13 +40,39 @@ from lic_controller.memory import LearnedProfile, MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
                                        TrialGrid, paper_gains, paper_grid, paper_target_impedance)
 from lic_controller.reference import ReferenceTrajectory
+from lic_controller.waypoints import WaypointTrajectory
 
-_LENGTH = ("m", "rad", "rad")
-_SPEED = ("m/s", "rad/s", "rad/s")
-_FORCE = ("N", "N.m", "N.m")
 _REFERENCE_FIELDS = ("z_start", "z_depth", "z_down_time", "z_up_time", "theta2_start",
                      "theta2_end", "theta3_start", "theta3_end", "theta_move_time")
 _REFERENCE_UNITS = ("m", "m", "s", "s", "rad", "rad", "rad", "rad", "s")
+
+
+def builtin_reference(waypoints: str, paper: dict, n: int):
+    """The built-in reference of ``n`` axes: the waypoints of the JSON text ``waypoints``
+    (``[[[t, x], ...], ...]``, one list per axis), or with ``""`` the paper's (33) from the
+    ``reference.*`` values ``paper`` (three axes) or every axis held at 0 (other counts).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``reference.waypoints``: not JSON, not waypoints, or not ``n`` axes.
+    """
+    if not isinstance(waypoints, str):
+        raise ParameterError("reference.waypoints", waypoints, "a JSON text or an empty string")
+    if not waypoints.strip():
+        if n == 3:
+            return ReferenceTrajectory(**paper)
+        return WaypointTrajectory.from_waypoints([[[0.0, 0.0]]] * n)
+    try:
+        data = json.loads(waypoints)
+    except ValueError as exc:
+        raise ParameterError("reference.waypoints", waypoints[:80],
+                             f"JSON text [[[t, x], ...], ...] ({exc})") from None
+    reference = WaypointTrajectory.from_waypoints(data)
+    if reference.n != n:
+        raise ParameterError("reference.waypoints", f"{reference.n} axes",
+                             f"one list of [time, value] pairs per axis: {n} lists")
+    return reference
 
 
 class ControllerMapping:
@@ -52,13 +88,22 @@ class ControllerMapping:
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        layout = read_layout(self.resources)   # the build's axes (default: the SCARA's 3)
+        n = self.axes = layout.n
+        if n != 3:
+            self.modelName = f"{type(self).__name__}_{n}axes"
         target, gains, grid = paper_target_impedance(), paper_gains(), paper_grid()
-        # parameters
-        self.M_m, self.C_m, self.K_m = (target.inertia.copy(), target.damping.copy(),
-                                        target.stiffness.copy())
-        self.k1, self.a = gains.k1.copy(), gains.a.copy()
-        self.alpha, self.beta = gains.alpha.copy(), gains.beta.copy()
+        # parameters (the paper's (32), (35) for 3 axes; for other counts its z axis' values
+        # on length axes and its θ axes' on angle axes)
+        pick = (lambda v: v.copy()) if n == 3 else (
+            lambda v: np.array([v[0] if u == "m" else v[1] for u in layout.units]))
+        self.M_m, self.C_m, self.K_m = (pick(target.inertia), pick(target.damping),
+                                        pick(target.stiffness))
+        self.k1, self.a = pick(gains.k1), pick(gains.a)
+        self.alpha, self.beta = pick(gains.alpha), pick(gains.beta)
         self.lead = gains.lead
+        self.q_cutoff, self.q_order = [0.0] * n, gains.q_order
+        self.accept_other_gains = False
         self.step_size = grid.step_size
         self.samples = grid.samples
         self.learning = True
@@ -67,55 +112,72 @@ class ControllerMapping:
         self.fresh_start = False
         self.warm_start = False      # FMI 3: start from m_initial (a warm start)
         self._m_initial = None
-        self.torque_limit = [0.0] * 3
-        self.divergence_bound = [0.0] * 3
+        self.torque_limit = [0.0] * n
+        self.divergence_bound = [0.0] * n
         self.saturated_samples = 0
-        reference = ReferenceTrajectory()
-        self.reference = {name: getattr(reference, name) for name in _REFERENCE_FIELDS}
+        paper = ReferenceTrajectory()
+        self.reference = {name: getattr(paper, name) for name in _REFERENCE_FIELDS}
+        self.waypoints = ""
+        reference = builtin_reference("", self.reference, n)
         # inputs and outputs
-        self.X = [0.0] * 3
-        self.Xdot = [0.0] * 3
-        self.F = [0.0] * 3
+        self.X = [0.0] * n
+        self.Xdot = [0.0] * n
+        self.F = [0.0] * n
         self.X_d = list(reference.initial_position())
-        self.Xdot_d = [0.0] * 3
-        self.T = [0.0] * 3
-        self.z = [0.0] * 3
-        self.m = [0.0] * 3
+        self.Xdot_d = [0.0] * n
+        self.T = [0.0] * n
+        self.z = [0.0] * n
+        self.m = [0.0] * n
         self.trial = 0
         self.core = None
 
-        v = VariableTable(self)
+        v = VariableTable(self, layout.names)
         self._variables = v
+        length, speed, force = layout.of("position"), layout.of("velocity"), layout.of("force")
         for name, desc, units in (
-                ("X", "measured position X{i} of {axis}", _LENGTH),
-                ("Xdot", "measured velocity dX{i}/dt of {axis}", _SPEED),
-                ("F", "measured contact force F{i} on {axis}", _FORCE),
-                ("X_d", "reference position X_d{i} of {axis} (used when use_builtin_reference=false)", _LENGTH),
-                ("Xdot_d", "reference velocity dX_d{i}/dt of {axis} (used when use_builtin_reference=false)", _SPEED)):
+                ("X", "measured position X{i} of {axis}", length),
+                ("Xdot", "measured velocity dX{i}/dt of {axis}", speed),
+                ("F", "measured contact force F{i} on {axis}", force),
+                ("X_d", "reference position X_d{i} of {axis} (used when use_builtin_reference=false)", length),
+                ("Xdot_d", "reference velocity dX_d{i}/dt of {axis} (used when use_builtin_reference=false)", speed)):
             v.real_vector(name, (lambda n=name: getattr(self, n)), causality="input",
                           description=desc, units=units)
-        v.real_vector("T", lambda: self.T, causality="output", units=_FORCE,
+        v.real_vector("T", lambda: self.T, causality="output", units=force,
                       description="task-space force/torque T{i} of (13) on {axis}, held over the sample")
-        v.real_vector("z", lambda: self.z, causality="output", units=_SPEED,
+        v.real_vector("z", lambda: self.z, causality="output", units=speed,
                       description="intermediate error z{i} of (15) on {axis}")
-        v.real_vector("m", lambda: self.m, causality="output", units=_FORCE,
+        v.real_vector("m", lambda: self.m, causality="output", units=force,
                       description="learned feedforward m_k{i} in use (14) on {axis}")
         v.integer("trial", lambda: self.trial, causality="output",
                   description="index of the current trial: trials completed on this memory before it")
         v.integer("saturated_samples", lambda: self.saturated_samples, causality="output",
                   description="samples of this trial in which T was saturated to torque_limit")
+        rate = ("1/s",) * n
         for name, desc, units in (
-                ("M_m", "target inertia M_m{i} of (7)/(32), > 0", ("kg", "kg.m2", "kg.m2")),
-                ("C_m", "target damping C_m{i} of (7)/(32), > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
-                ("K_m", "target stiffness K_m{i} of (7)/(32), > 0", ("N/m", "N.m/rad", "N.m/rad")),
-                ("k1", "feedback gain k1{i} of (22), K_v = K_y = k1, > 0", ("N.s/m", "N.m.s/rad", "N.m.s/rad")),
-                ("a", "position weight a{i} of (15), K_p = a k1, > 0", ("1/s",) * 3),
-                ("alpha", "compensator pole alpha{i} of (16), > 0", ("1/s",) * 3),
-                ("beta", "learning rate beta{i} of (14), in (0, 2)", (None,) * 3)):
+                ("M_m", "target inertia M_m{i} of (7)/(32), > 0", layout.of("inertia")),
+                ("C_m", "target damping C_m{i} of (7)/(32), > 0", layout.of("damping")),
+                ("K_m", "target stiffness K_m{i} of (7)/(32), > 0", layout.of("stiffness")),
+                ("k1", "feedback gain k1{i} of (22), K_v = K_y = k1, > 0", layout.of("damping")),
+                ("a", "position weight a{i} of (15), K_p = a k1, > 0", rate),
+                ("alpha", "compensator pole alpha{i} of (16), > 0", rate),
+                ("beta", "learning rate beta{i} of (14), in (0, 2)", (None,) * n)):
             v.real_vector(name, (lambda n=name: getattr(self, n)), causality="parameter",
                           description=desc, units=units)
         v.integer("lead", lambda: self.lead, self._setter("lead"), causality="parameter",
                   description="lead of the learning update in samples: m_k+1[j] = m_k[j] + beta k1 z_k[j+lead], >= 0")
+        v.real_vector("q_cutoff", lambda: self.q_cutoff, causality="parameter", units=("Hz",) * n,
+                      description="cut-off of the zero-phase Butterworth Q-filter of the update on "
+                                  "{axis}, m_k+1 = Q(m_k + beta k1 z_k[. + lead]) over the trial; "
+                                  "0: no Q-filter (the paper's (14)), else in (0, 1/(2 step_size))")
+        v.integer("q_order", lambda: self.q_order, self._setter("q_order"), causality="parameter",
+                  description="Butterworth order of one pass of the Q-filter (applied forward "
+                              "and backward: zero phase), in [1, 8]")
+        v.boolean("accept_other_gains", lambda: self.accept_other_gains,
+                  self._setter("accept_other_gains"), causality="parameter",
+                  description="go on from a learned profile (memory_file or this process's) "
+                              "learned with other gains or another Q-filter, with a warning; "
+                              "false: such a profile is refused at initialisation with a "
+                              "message naming what differs")
         v.real("step_size", lambda: self.step_size, self._setter("step_size"), causality="parameter",
                unit="s", description="sample period h of the trial grid; a doStep of k h steps k samples "
                                      "with the inputs held (k a whole number)")
@@ -126,7 +188,8 @@ class ControllerMapping:
                   description="apply the learning update (14) at the end of each complete trial")
         v.boolean("use_builtin_reference", lambda: self.use_builtin_reference,
                   self._setter("use_builtin_reference"), causality="parameter",
-                  description="use the built-in reference (33) instead of the inputs X_d, Xdot_d")
+                  description="use the built-in reference (33) or reference.waypoints instead of "
+                              "the inputs X_d, Xdot_d")
         v.string("memory_file", lambda: self.memory_file, self._setter("memory_file"),
                  causality="parameter",
                  description="optional file that keeps the learned profile across processes (empty: none)")
@@ -134,22 +197,30 @@ class ControllerMapping:
                   causality="parameter",
                   description="start from m_0 = 0: move memory_file to memory_file.<date>-<time>.bak "
                               "(once per instance name and file in a process; later resets keep learning)")
-        v.real_vector("torque_limit", lambda: self.torque_limit, causality="parameter", units=_FORCE,
+        v.real_vector("torque_limit", lambda: self.torque_limit, causality="parameter", units=force,
                       description="saturate |T{i}| on {axis} to this (and clip m to it), >= 0; 0: no limit")
         v.real_vector("divergence_bound", lambda: self.divergence_bound, causality="parameter",
-                      units=_LENGTH,
+                      units=length,
                       description="stop the trial (not committed) when |X_d{i} - X{i}| on {axis} "
                                   "exceeds this, >= 0; 0: no bound")
-        for name, unit in zip(_REFERENCE_FIELDS, _REFERENCE_UNITS):
-            v.real(f"reference.{name}", (lambda n=name: self.reference[n]),
-                   (lambda value, n=name: self.reference.__setitem__(n, value)),
-                   causality="parameter", unit=unit,
-                   description=f"built-in reference (33): {name}")
+        if n == 3:
+            for name, unit in zip(_REFERENCE_FIELDS, _REFERENCE_UNITS):
+                v.real(f"reference.{name}", (lambda n=name: self.reference[n]),
+                       (lambda value, n=name: self.reference.__setitem__(n, value)),
+                       causality="parameter", unit=unit,
+                       description=f"built-in reference (33): {name}")
+        v.string("reference.waypoints", lambda: self.waypoints, self._setter("waypoints"),
+                 causality="parameter",
+                 description="built-in reference as waypoints with quintic blends, JSON "
+                             "[[[t, x], ...], ...] (one list of [time s, value] per axis); empty: "
+                             + ("the paper's (33) of reference.*" if n == 3 else "every axis holds 0"))
         if v.fmi_version >= 3:  # arrays: the profile as a whole, read or set in one call
+            axes = ("axes z1, theta2, theta3 in N, N.m, N.m" if n == 3 else
+                    f"axes {', '.join(layout.names)} in {', '.join(force)}")
             v.real_array("m_profile", self._profile_values, causality="output",
-                         shape=(3, "samples"), initial="calculated", in_state=False,
+                         shape=(n, "samples"), initial="calculated", in_state=False,
                          description="the learned feedforward m_k of (14) for the next trial, "
-                                     "[axis][sample] (axes z1, theta2, theta3 in N, N.m, N.m): "
+                                     f"[axis][sample] ({axes}): "
                                      "the profile in use until the trial's last sample, then "
                                      "the committed m_k+1")
             v.boolean("warm_start", lambda: self.warm_start, self._setter("warm_start"),
@@ -158,9 +229,9 @@ class ControllerMapping:
                                   "instance name (memory_file is moved aside as with "
                                   "fresh_start; once per instance name and file in a process)")
             v.real_array("m_initial", self._initial_values, self._set_initial,
-                         causality="parameter", shape=(3, "samples"),
+                         causality="parameter", shape=(n, "samples"),
                          description="the feedforward a warm start begins with, [axis][sample] "
-                                     "(N, N.m, N.m); used when warm_start = true")
+                                     f"({', '.join(force)}); used when warm_start = true")
         signals = ("X", "Xdot", "F", "X_d", "Xdot_d")
         v.fast_access(outputs={n: n for n in signals + ("T", "z", "m")},
                       inputs={n: n for n in signals})
@@ -176,13 +247,13 @@ class ControllerMapping:
         """``m_profile``: [axis][sample], flat in row-major order."""
         core = self.core
         if core is None:
-            return [0.0] * (3 * int(self.samples))
+            return [0.0] * (self.axes * int(self.samples))
         profile = core.committed_profile if core.completed else core.profile
         return profile.feedforward.T.ravel().tolist()
 
     def _initial_values(self) -> list:
         values = self._m_initial
-        n = 3 * int(self.samples)
+        n = self.axes * int(self.samples)
         return list(values) if values is not None and len(values) == n else [0.0] * n
 
     def _set_initial(self, values) -> None:
@@ -196,11 +267,12 @@ class ControllerMapping:
         if default_store.started_fresh(key, file):
             return None
         values = np.asarray(self._initial_values(), dtype=float)
-        if values.size != 3 * grid.samples or not np.all(np.isfinite(values)):
-            raise ParameterError("m_initial", f"{values.size} values", f"3 x samples = "
-                                 f"{3 * grid.samples} finite values")
+        n = self.axes
+        if values.size != n * grid.samples or not np.all(np.isfinite(values)):
+            raise ParameterError("m_initial", f"{values.size} values", f"{n} x samples = "
+                                 f"{n * grid.samples} finite values")
         moved = default_store.start_fresh(key, file)
-        profile = LearnedProfile(values.reshape(3, grid.samples).T.copy(), grid.step_size, 0, 0,
+        profile = LearnedProfile(values.reshape(n, grid.samples).T.copy(), grid.step_size, 0, 0,
                                  gains.record())
         default_store.commit(key, profile, file)
         return moved
@@ -209,17 +281,20 @@ class ControllerMapping:
     def exit_initialization_mode(self):
         try:
             target = TargetImpedance(self.M_m, self.C_m, self.K_m)
-            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead)
+            gains = LearningGains(self.k1, self.a, self.alpha, self.beta, self.lead,
+                                  q_cutoff=self.q_cutoff, q_order=self.q_order)
             grid = TrialGrid(self.step_size, self.samples)
             limits = SafetyLimits(self.torque_limit, self.divergence_bound)
             if not isinstance(self.memory_file, str):
                 raise ParameterError("memory_file", self.memory_file, "a path or an empty string")
-            reference = ReferenceTrajectory(**self.reference) if self.use_builtin_reference else None
+            reference = builtin_reference(self.waypoints, self.reference, self.axes) \
+                if self.use_builtin_reference else None
             warm_moved = self._apply_warm_start(grid, gains) if self.warm_start else None
             self.core = ControllerCore(target, gains, grid, reference=reference,
                                        learning=self.learning, key=self.instance_name,
                                        memory_file=self.memory_file, limits=limits,
-                                       fresh_start=bool(self.fresh_start) and not self.warm_start)
+                                       fresh_start=bool(self.fresh_start) and not self.warm_start,
+                                       accept_other_gains=bool(self.accept_other_gains))
         except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
             # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
             # the slave twice (host SIGSEGV after a few). The error is logged; the native layer
@@ -308,7 +383,7 @@ class ControllerMapping:
                 if self.core is None:
                     raise ValueError(self.init_error)
             self.core.set_state(state["core"])
-        self.T, self.z, self.m = (vector(values, name) for name in ("T", "z", "m"))
+        self.T, self.z, self.m = (vector(values, name, self.axes) for name in ("T", "z", "m"))
         self.trial = int(state["trial"])
         if "saturated_samples" in values:
             self.saturated_samples = int(values["saturated_samples"])

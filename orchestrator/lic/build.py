@@ -65,21 +65,23 @@ _OTHER_VERSION = {2: ("fmi3.py",), 3: ("fmi2.py", "hot_path.py")}
 
 
 CONTROLLER = FmuSource("LearningImpedanceController", ROOT / "fmu_src" / "LearningImpedanceController.py",
-                       (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common"),
+                       (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common",
+                        ROOT / "fmu_src" / "controller_mapping.py"),
                        ROOT / "fmu_src" / "documentation", native="lic_controller.native")
 PLANT = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant.py",
                   (ROOT / "plant" / "scara_plant", ROOT / "plant" / "sensor_models",
-                   ROOT / "fmu_common"),
+                   ROOT / "fmu_common", ROOT / "plant" / "scara_plant_mapping.py"),
                   ROOT / "plant" / "documentation", native="scara_plant.native")
 SOURCES = (CONTROLLER, PLANT)
 CONTROLLER_FMI3 = FmuSource("LearningImpedanceController",
                             ROOT / "fmu_src" / "LearningImpedanceController_fmi3.py",
                             (ROOT / "fmu_src" / "lic_controller", ROOT / "fmu_common",
                              ROOT / "fmu_src" / "controller_mapping.py"),
-                            ROOT / "fmu_src" / "documentation_fmi3", fmi_version=3)
+                            ROOT / "fmu_src" / "documentation_fmi3", native="lic_controller.native",
+                            fmi_version=3)
 PLANT_FMI3 = FmuSource("ScaraPlant", ROOT / "plant" / "ScaraPlant_fmi3.py",
-                       (ROOT / "plant" / "scara_plant", ROOT / "fmu_common",
-                        ROOT / "plant" / "scara_plant_mapping.py"),
+                       (ROOT / "plant" / "scara_plant", ROOT / "plant" / "sensor_models",
+                        ROOT / "fmu_common", ROOT / "plant" / "scara_plant_mapping.py"),
                        ROOT / "plant" / "documentation_fmi3", native="scara_plant.native",
                        fmi_version=3)
 SOURCES_BY_VERSION = {2: SOURCES, 3: (CONTROLLER_FMI3, PLANT_FMI3)}

@@ -179,7 +179,8 @@ class Fmu3:
         if 0 in entries:
             values = [entries[0]]
         else:
-            current = s.getFloat64(vr, size) if kind == "Float64" else [None] * size
+            getter = {"Float64": s.getFloat64, "Boolean": s.getBoolean}.get(kind)
+            current = getter(vr, size) if getter else [None] * size
             values = [entries.get(i + 1, current[i]) for i in range(size)]
         if kind == "Float64":
             s.setFloat64(vr, [float(v) for v in values])
