@@ -39,7 +39,14 @@ from lic_controller.memory import default_store
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
 H = 1.0 / 244.0
-SIGNALS = ("X", "Xdot", "F", "T", "z", "m", "Xddot")
+SIGNALS = ("X", "Xdot", "F", "T", "z", "m", "Xddot", "X_meas", "Xdot_meas", "F_meas")
+HARDWARE = {  # examples/paper-hardware.toml: encoders, differenced velocity, force sensor, Q-filter
+    "sensors": {"position_resolution": [1.044e-5, 0.0, 0.0],
+                "encoder_pulses_per_revolution": [0.0, 600.0, 800.0],
+                "encoder_quadrature": 4, "encoder_gear_ratio": [1.0, 50.0, 50.0],
+                "differentiate_position": True, "velocity_cutoff": 20.0, "force_bias": 0.5,
+                "force_noise_std": 0.2, "force_cutoff": 50.0},
+    "controller": {"q_cutoff": [0.5, 0.5, 0.5], "q_order": 1}}
 
 
 def _name(prefix="c3"):
@@ -117,7 +124,9 @@ def test_variables_are_the_fmi2_ones_with_arrays(fmus, fmus3, role):
         entries = [v for n, v in v2.items() if n.split("[")[0] == name]
         assert var.causality == entries[0].causality or name == "samples", name
         if len(entries) > 1:                                      # a vector: one array
-            assert var.type == "Float64" and [d.start for d in var.dimensions] == [len(entries)]
+            assert var.type == types[entries[0].type], name
+            assert [d.start for d in var.dimensions] == [len(entries)], name
+            assert {e.variability for e in entries} == {var.variability}, name
             units = {e.unit for e in entries}
             assert var.unit == (units.pop() if len(units) == 1 else None), name
         elif name == "samples":
@@ -134,12 +143,40 @@ def test_variables_are_the_fmi2_ones_with_arrays(fmus, fmus3, role):
         assert v3["alpha"].unit == "1/s" and v3["X"].unit is None
 
 
+@pytest.mark.parametrize("folder, mapping, modules", [
+    ("fmu_src", "ControllerMapping", ("LearningImpedanceController", "LearningImpedanceController_fmi3")),
+    ("plant", "ScaraPlantMapping", ("ScaraPlant", "ScaraPlant_fmi3")),
+])
+def test_both_versions_slave_classes_are_the_one_mapping_on_their_adapter(folder, mapping, modules,
+                                                                         monkeypatch):
+    """Each variable is declared once: the FMI 2 and FMI 3 slave classes add nothing to the
+    shared mapping but their version's adapter and framework (and the description's
+    fmi2Reset/fmi3Reset)."""
+    import importlib.util
+
+    monkeypatch.syspath_prepend(str(ROOT / folder))
+    classes = []
+    for module, version in zip(modules, (2, 3)):
+        spec = importlib.util.spec_from_file_location(f"_slave_{module}", ROOT / folder / f"{module}.py")
+        loaded = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(loaded)
+        cls = next(v for v in vars(loaded).values() if isinstance(v, type) and
+                   any(c.__name__ == mapping for c in v.__mro__) and v.__name__ != mapping)
+        assert cls.fmi_version == version
+        own = {n for n in vars(cls) if not (n.startswith("__") or n == "_abc_impl")}
+        assert own <= {"description"}, own
+        classes.append(cls)
+    shared = [next(c for c in cls.__mro__ if c.__name__ == mapping) for cls in classes]
+    assert shared[0] is shared[1]
+
+
 # -- the same results as FMI 2 ------------------------------------------------------------------
 @pytest.mark.parametrize("overrides", [
     {},
     {"master": {"algorithm": "jacobi"}},
     {"noise": {"position_std": 1e-5, "velocity_std": 2e-3, "force_std": 0.5}},
-], ids=["gauss-seidel", "jacobi", "noise"])
+    HARDWARE,
+], ids=["gauss-seidel", "jacobi", "noise", "paper-hardware"])
 def test_fmi3_run_is_bit_identical_to_fmi2(fmus, fmus3, overrides):
     scenario = default_scenario().with_overrides(
         {"trial": {"samples": 800, "trials": 3}, **overrides})
