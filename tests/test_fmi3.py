@@ -1,12 +1,13 @@
 """The FMI 3.0 FMUs beside the FMI 2.0 ones (issue 15), through real hosts.
 
 - ``lic build --fmi 2,3`` builds both versions of both FMUs (FMI 3 into ``BUILD_DIR/fmi3``),
-  from the same cores and the same mapping; ``fmpy validate`` passes the FMI 3 ones;
+  from the same cores and the same mapping (each version's slave class is the mapping on its
+  adapter, nothing more); ``fmpy validate`` passes the FMI 3 ones;
 - their variables are the FMI 2 ones with the vectors as arrays of dimension 3 (units where
   the entries share one), ``samples`` a UInt64 structural parameter, the learned profile
   the output ``m_profile[3][N]``, a warm start ``warm_start`` + ``m_initial[3][N]``;
 - ``lic run --fmi 3`` gives the records and learned profile of ``--fmi 2`` bit for bit
-  (both orderings, with sensor noise);
+  (both orderings, with sensor noise, with paper-hardware's sensor models and Q-filter);
 - ``fmpy simulate`` with its defaults runs the whole trial (every 4th sample of the
   one-sample run);
 - the profile persists across ``fmi3Reset`` and across free + instantiate with a memory
