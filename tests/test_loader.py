@@ -153,8 +153,13 @@ def test_plain_pythonfmu_fmu_crashes_in_ecos(ecos, tmp_path):
     from pythonfmu.builder import FmuBuilder
     from lic.build import PLANT
     src = tmp_path / "src"
-    for package in PLANT.packages:
-        shutil.copytree(package, src / package.name, ignore=shutil.ignore_patterns("__pycache__"))
+    src.mkdir()
+    for package in PLANT.packages:   # packages and single modules (the variable mapping)
+        if package.is_dir():
+            shutil.copytree(package, src / package.name,
+                            ignore=shutil.ignore_patterns("__pycache__", *PLANT.excluded))
+        else:
+            shutil.copyfile(package, src / package.name)
     plain = FmuBuilder.build_FMU(PLANT.script, dest=tmp_path,
                                  project_files=[src / p.name for p in PLANT.packages])
     assert not fmu_loader.is_embedded(plain)
