@@ -52,8 +52,8 @@ class VariableTable3(VariableTable):
 
     fmi_version = 3
 
-    def __init__(self, slave):
-        super().__init__(slave)
+    def __init__(self, slave, axes=None):
+        super().__init__(slave, axes)
         self._registered_units: set[str] = set()
         var = ExactFloat64("time", causality=Fmi3Causality.independent,
                       variability=Fmi3Variability.continuous,

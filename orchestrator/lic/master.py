@@ -123,6 +123,15 @@ def _vrs(md, names):
     return [by_name[n] for n in names]
 
 
+def _task_axes(md) -> int:
+    """The task axes of a controller FMU: its outputs ``T[1] .. T[n]`` (FMI 2.0) or the size
+    of its output array ``T`` (FMI 3.0)."""
+    for v in md.modelVariables:
+        if v.causality == "output" and v.name == "T" and getattr(v, "dimensions", None):
+            return int(v.dimensions[0].start)
+    return sum(1 for v in md.modelVariables if v.causality == "output" and v.name.startswith("T["))
+
+
 def _open_fmu(path, instance_name: str, logger: _Logger):
     """The FMU's adapter for its FMI version: :class:`_Fmu` (2.0) or :class:`lic.fmi3.Fmu3`."""
     md = read_model_description(str(path))
@@ -404,8 +413,7 @@ class CoSimulation:
         except Exception:
             self.controller.close()
             raise
-        self.n = sum(1 for v in self.controller.md.modelVariables
-                     if v.causality == "output" and v.name.startswith("T["))
+        self.n = _task_axes(self.controller.md)
         """The task axes of the controller FMU."""
 
     def run_trial(self, scenario: Scenario, trial: int, contact_height: float,
