@@ -466,3 +466,66 @@ def test_doc_example_runs(fmus3, tmp_path, monkeypatch):
         default_store.forget("controller")
     assert namespace["trials_learned"] == 2
     assert len(namespace["profile"]) == 3 * 3600 and max(map(abs, namespace["profile"])) > 1.0
+
+
+# -- the N-axis controller ---------------------------------------------------------------------
+def test_an_n_axis_controller_is_the_same_mapping_in_both_versions(tmp_path):
+    """``lic build --axes 4 --fmi 2,3``: the FMI 3 controller of 4 axes has arrays of 4 and
+    ``m_profile[4][N]``, and two trials with reset give the FMI 2 one's outputs bit for bit."""
+    from fmpy.fmi2 import FMU2Slave
+
+    from lic.build import build_fmu, controller_source
+
+    units, n, samples = ("m", "m", "rad", "rad"), 4, 60
+    paths = {v: build_fmu(controller_source(units, fmi_version=v), tmp_path) for v in (2, 3)}
+    assert paths[3].parent.name == "fmi3" and paths[3].name == "LearningImpedanceController_4axes.fmu"
+    md3 = read_model_description(str(paths[3]))
+    v3 = {v.name: v for v in md3.modelVariables}
+    assert [d.start for d in v3["X"].dimensions] == [n] and v3["q_cutoff"].unit == "Hz"
+    assert v3["m_profile"].dimensions[0].start == n and "reference.z_start" not in v3
+    md2 = read_model_description(str(paths[2]))
+    assert {v.name.split("[")[0] for v in md2.modelVariables} | {"time", "m_profile", "warm_start",
+                                                                  "m_initial"} == set(v3)
+
+    def inputs(j):
+        return [0.01 * np.sin(0.1 * j + i) for i in range(n)]
+
+    name = _name("n4")
+    f3, vr3, _ = load3(paths[3], name)
+    vr2 = {v.name: v.valueReference for v in md2.modelVariables}
+    f2 = FMU2Slave(guid=md2.guid, unzipDirectory=extract(str(paths[2])), instanceName=name + "-2",
+                   modelIdentifier=md2.coSimulation.modelIdentifier)
+    f2.instantiate()
+    outs = {2: [], 3: []}
+    try:
+        for trial in range(2):
+            if trial:
+                f2.reset()
+            f2.setInteger([vr2["samples"]], [samples])
+            f2.setupExperiment(startTime=0.0)
+            f2.enterInitializationMode()
+            f2.exitInitializationMode()
+            if trial:
+                f3.reset()
+            f3.enterConfigurationMode()
+            f3.setUInt64([vr3["samples"]], [samples])
+            f3.exitConfigurationMode()
+            f3.enterInitializationMode(startTime=0.0)
+            f3.exitInitializationMode()
+            for j in range(samples):
+                f2.setReal([vr2[f"X[{i + 1}]"] for i in range(n)], inputs(j))
+                f2.doStep(j * H, H)
+                outs[2].append(f2.getReal([vr2[f"{s}[{i + 1}]"] for s in ("T", "z", "m")
+                                           for i in range(n)]))
+                f3.setFloat64([vr3["X"]], inputs(j))
+                f3.doStep(j * H, H)
+                outs[3].append(f3.getFloat64([vr3["T"], vr3["z"], vr3["m"]], 3 * n))
+        after = np.array(f3.getFloat64([vr3["m_profile"]], n * samples)).reshape(n, samples)
+    finally:
+        for f in (f2, f3):
+            f.terminate()
+            f.freeInstance()
+    np.testing.assert_array_equal(np.array(outs[2]), np.array(outs[3]))
+    m_second = np.array(outs[3])[samples:, 2 * n:]
+    assert np.abs(m_second).max() > 0.0                          # the second trial learned
+    assert after.shape == (n, samples) and np.all(np.isfinite(after))
