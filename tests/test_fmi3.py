@@ -529,3 +529,11 @@ def test_an_n_axis_controller_is_the_same_mapping_in_both_versions(tmp_path):
     m_second = np.array(outs[3])[samples:, 2 * n:]
     assert np.abs(m_second).max() > 0.0                          # the second trial learned
     assert after.shape == (n, samples) and np.all(np.isfinite(after))
+
+
+def test_a_robot_scenario_is_refused_for_fmi_3_naming_why(tmp_path, capsys):
+    config = ROOT / "examples" / "ur5-plane.toml"
+    assert lic_main(["run", "--config", str(config), "--fmi", "3", "--trials", "1",
+                     "--out", str(tmp_path / "r"), "--no-progress"]) == 2
+    assert "RobotPlant FMU of a robot scenario" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()

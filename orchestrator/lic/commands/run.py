@@ -223,6 +223,11 @@ def _new_run(args) -> int:
         print(f"lic run: error: --fmi {args.fmi} chooses the FMUs of --engine fmu; the engine "
               f"{engine} runs the cores without FMI", file=sys.stderr)
         return 2
+    if args.fmi != 2 and scenario.plant != "scara":
+        print(f"lic run: error: --fmi {args.fmi}: the RobotPlant FMU of a robot scenario (plant = "
+              f"{scenario.plant!r}) is built as FMI 2.0 only; run it without --fmi",
+              file=sys.stderr)
+        return 2
     shown = f"{engine} (FMI 3.0)" if args.fmi == 3 else engine
 
     def on_start(run):
