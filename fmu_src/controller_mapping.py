@@ -23,6 +23,12 @@ N entries (FMI 2: ``X[1] .. X[N]``; FMI 3: an array of N), the profile arrays ar
 ``[N][samples]``; without them the FMU has the SCARA's three axes. The built-in reference
 is the paper's (33) (``reference.*``, three axes only) or waypoints per axis
 (``reference.waypoints``, :mod:`lic_controller.waypoints`).
+
+The inputs ``X, Xdot, F, X_d, Xdot_d`` and outputs ``T, z, m`` live in the core's kernel
+buffer, which the FMI 2.0 slave shares with the FMU's native FMI layer
+(:mod:`fmu_common.shared`, :meth:`ControllerMapping.fmi_shared_reals`): while stepping, their
+``fmi2GetReal``/``fmi2SetReal`` are served in C. The FMI 3.0 layer reads and writes the same
+cells through the slave.
 """
 from __future__ import annotations
 
@@ -30,11 +36,12 @@ import json
 
 import numpy as np
 
-from fmu_common import VariableTable, restore_variables, variable_values, vector
+from fmu_common import VariableTable, restore_variables, shared, variable_values, vector
 from fmu_common.axes import read_layout
 from fmu_common.protocol import (ERROR, DefaultExperiment, Status, log_text, samples_in_step,
                                  step_refusal)
 from fmu_common.state import set_state_or_refuse
+from lic_controller import step_kernel
 from lic_controller.controller import LearningImpedanceController as ControllerCore, SignalError
 from lic_controller.memory import LearnedProfile, MemoryFileError, default_store
 from lic_controller.parameters import (LearningGains, ParameterError, SafetyLimits, TargetImpedance,
@@ -85,6 +92,9 @@ class ControllerMapping:
                                            step_size=1.0 / 244.0)
     exclusive_instance_name = True  # the learned profile is kept under the instance name
     instance_name_scope = "lic_controller.memory.default_store"  # one store for FMI 2 and 3
+    _INPUTS, _OUTPUTS = ("X", "Xdot", "F", "X_d", "Xdot_d"), ("T", "z", "m")
+    # the inputs and outputs: cells of the core's kernel buffer (fmu_common.shared)
+    X, Xdot, F, X_d, Xdot_d, T, z, m = (shared.SharedAttribute() for _ in range(8))
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -119,15 +129,12 @@ class ControllerMapping:
         self.reference = {name: getattr(paper, name) for name in _REFERENCE_FIELDS}
         self.waypoints = ""
         reference = builtin_reference("", self.reference, n)
-        # inputs and outputs
-        self.X = [0.0] * n
-        self.Xdot = [0.0] * n
-        self.F = [0.0] * n
+        # inputs and outputs, in the buffer the core's kernel works on
+        self._buffer = step_kernel.new_buffer(n)
+        for name in self._INPUTS + self._OUTPUTS:
+            shared.bind(self, name, shared.SharedVector.of(
+                self._buffer, step_kernel.offset(name, n), n))
         self.X_d = list(reference.initial_position())
-        self.Xdot_d = [0.0] * n
-        self.T = [0.0] * n
-        self.z = [0.0] * n
-        self.m = [0.0] * n
         self.trial = 0
         self.core = None
 
@@ -236,6 +243,12 @@ class ControllerMapping:
         v.fast_access(outputs={n: n for n in signals + ("T", "z", "m")},
                       inputs={n: n for n in signals})
 
+    def fmi_shared_reals(self):
+        """The inputs and outputs for the native FMI layer to serve in C (once the core exists)."""
+        if self.core is None:
+            return None
+        return shared.declare(self, read=self._INPUTS + self._OUTPUTS, write=self._INPUTS)
+
     def log(self, msg, status=Status.ok, category=None, debug=None):
         super().log(log_text(self, msg), status, category)  # '%' for pythonfmu's binary
 
@@ -294,7 +307,8 @@ class ControllerMapping:
                                        learning=self.learning, key=self.instance_name,
                                        memory_file=self.memory_file, limits=limits,
                                        fresh_start=bool(self.fresh_start) and not self.warm_start,
-                                       accept_other_gains=bool(self.accept_other_gains))
+                                       accept_other_gains=bool(self.accept_other_gains),
+                                       buffer=self._buffer)
         except Exception as exc:  # noqa: BLE001 - an exception would reach pythonfmu's binary
             # (FMUs built without a C compiler): pythonfmu 0.7 answers fmi2Fatal and releases
             # the slave twice (host SIGSEGV after a few). The error is logged; the native layer
@@ -327,19 +341,18 @@ class ControllerMapping:
             return False
         # a step of k samples (within 0.5 ns per sample: an engine whose clock counts whole
         # nanoseconds, libcosim, rounds h) steps the core k times with the inputs held
-        samples = samples_in_step(step_size, core.grid.step_size)
+        h = core.grid.step_size
+        samples = 1 if step_size == h else samples_in_step(step_size, h)
         if samples is None:
-            self.log(step_refusal(step_size, core.grid.step_size), Status.error)
+            self.log(step_refusal(step_size, h), Status.error)
             return ERROR
-        x, xdot, force = self.X, self.Xdot, self.F
-        reference = () if self.use_builtin_reference else (self.X_d, self.Xdot_d)
         try:
             for _ in range(samples):
-                T, z, m = core.step(x, xdot, force, *reference)
-                if core.saturated:
+                if core.step_in_place():   # the inputs and outputs are in the shared buffer
+                    # T was saturated
                     self.saturated_samples = core.saturated_samples
                     if core.saturated_samples == 1:
-                        self.log(f"doStep at t = {current_time!r}: T = {T.tolist()} saturated to "
+                        self.log(f"doStep at t = {current_time!r}: T = {self.T.tolist()} saturated to "
                                  f"torque_limit = {core.limits.torque_limit.tolist()} (reported once "
                                  f"a trial; see the output saturated_samples)", Status.warning)
         except SignalError as exc:
@@ -352,7 +365,6 @@ class ControllerMapping:
         except Exception as exc:  # noqa: BLE001 - an exception would crash pythonfmu's binary
             self.log(f"doStep at t = {current_time!r}: {type(exc).__name__}: {exc}", Status.error)
             return False
-        self.T, self.z, self.m = T.tolist(), z.tolist(), m.tolist()
         if core.completed:
             self.trial = core.trial_index + 1
         return True
