@@ -32,6 +32,8 @@
 #endif
 #include <dirent.h>
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
@@ -39,6 +41,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -795,10 +798,44 @@ static const char *FIX_HINT =
     "the libpython3.X.so file itself) or write that path into resources/" USER_FILE
     " inside the FMU. See docs/hosts.md of the learning-impedance-control project.";
 
+/* A lock shared by every FMU library of this layer in the process, held while one of them
+ * finds or starts Python. g_lock is this library's own: two FMUs (or one FMU unpacked twice)
+ * are two libraries with their own statics, and a C host that instantiates them on two
+ * threads at once made both start Python (Py_InitializeEx twice at the same time: "Fatal
+ * Python error: error reading frozen getpath.py", SIGSEGV). The libraries share no memory,
+ * so the lock is flock on /proc/self: that directory is the process's own (another process,
+ * a forked child too, opens another one) and the lock ends with the process. Without /proc
+ * there is no lock (-1), as before. A thread that holds the GIL (a Python host whose binding
+ * calls with the GIL held) takes no lock: the interpreter is running, there is nothing to
+ * start, and waiting would deadlock with a lock holder that waits for the GIL. */
+static int process_lock(void)
+{
+    int (*is_init)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    int (*holds_gil)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Check");
+    if (is_init && holds_gil && is_init() && holds_gil()) return -1;
+    int fd = open("/proc/self", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) return -1;
+    while (flock(fd, LOCK_EX) != 0) {
+        if (errno != EINTR) {
+            close(fd);
+            return -1;
+        }
+    }
+    return fd;
+}
+
+static void process_unlock(int fd)
+{
+    if (fd < 0) return;
+    flock(fd, LOCK_UN); /* explicit: a child forked meanwhile holds a copy of the descriptor */
+    close(fd);
+}
+
 int lic_python_ready(const char *resources, const char **info)
 {
     pthread_mutex_lock(&g_lock);
     if (g_state == 0) {
+        int process = process_lock();
         g_report_len = 0;
         g_report[0] = g_info[0] = '\0';
         report("This FMU runs Python code and needs a Python 3 interpreter with the FMU's requirements "
@@ -817,6 +854,7 @@ int lic_python_ready(const char *resources, const char **info)
         } else if (g_state < 0) {
             report("%s", FIX_HINT);
         }
+        process_unlock(process);
     }
     int state = g_state;
     pthread_mutex_unlock(&g_lock);
