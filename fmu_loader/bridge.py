@@ -87,8 +87,19 @@ def configure(sites, venv, system_site, requires):
 
 
 def host_python():
-    """``(executable, version, prefix)`` of the interpreter of this process (for messages)."""
-    return sys.executable or "?", sys.version.split()[0], sys.prefix
+    """``(executable, version, prefix, started)`` of the interpreter of this process (for
+    messages); ``started``: one of the layer's libraries started it (:func:`mark_started`),
+    so the host is not a Python process but a C host with another of these FMUs."""
+    table = sys.modules.get(REGISTRY)
+    return (sys.executable or "?", sys.version.split()[0], sys.prefix,
+            bool(getattr(table, "started_python", False)))
+
+
+def mark_started():
+    """Record that a library of the layer started this interpreter (a C host): the other
+    FMUs' libraries of the process then know that they are not in a Python host (they
+    echo errors on stderr and give a C host's advice)."""
+    _registry().started_python = True
 
 
 # -- instances -----------------------------------------------------------------------------

@@ -670,6 +670,12 @@ static int try_candidate(candidate_t *c, const build_config_t *b)
         return -1;
     }
     int rc = configure_interpreter(c->site, c->nsite, c->venv, c->system_site, b);
+    PyObj mark = lic_bridge("mark_started"); /* for the process's other FMUs: a C host */
+    PyObj none = P.TupleNew(0);
+    PyObj marked = mark && none ? P.ObjectCall(mark, none, NULL) : NULL;
+    xdecref(marked);
+    xdecref(none);
+    P.ErrClear();
     P.EvalSaveThread(); /* release the GIL: every FMI call takes it (lic_gil_enter) */
     return rc == 0 ? 1 : -1;
 }
@@ -689,13 +695,17 @@ static int existing_interpreter(const build_config_t *b)
     PyObj host = lic_bridge("host_python");
     PyObj args = P.TupleNew(0);
     PyObj who = host && args ? P.ObjectCall(host, args, NULL) : NULL;
-    if (who && P.TupleSize(who) == 3) {
+    if (who && P.TupleSize(who) == 4) {
         char exe[PATH_MAX], version[32], prefix[PATH_MAX];
         lic_copy_text(P.TupleGetItem(who, 0), exe, sizeof exe);
         lic_copy_text(P.TupleGetItem(who, 1), version, sizeof version);
         lic_copy_text(P.TupleGetItem(who, 2), prefix, sizeof prefix);
+        /* started by another FMU's library of this layer: a C host, not a Python one */
+        if (P.TupleGetItem(who, 3) == P.True) g_in_python_host = 0;
         snprintf(g_host_python, sizeof g_host_python, "%s", exe);
-        report("  0. the Python of this process: %s (Python %s, prefix %s)\n", exe, version, prefix);
+        report("  0. the Python %s: %s (Python %s, prefix %s)\n",
+               g_in_python_host ? "of this process" : "another FMU of this process started", exe,
+               version, prefix);
     } else {
         P.ErrClear();
         report("  0. the Python of this process\n");

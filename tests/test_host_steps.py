@@ -166,6 +166,21 @@ def test_ecos_prints_a_refused_step_on_stderr(ecos, fmus, tmp_path):
     assert "is not a whole multiple of the parameter step_size" in proc.stderr, proc.stderr[-2000:]
 
 
+def test_ecos_prints_the_refused_steps_of_both_fmus_of_an_ssp(ecos, fmus, tmp_path):
+    """Both FMUs in one C host: the library instantiated second finds the Python the first
+    started and must still know that the host is not a Python process (it took it for one
+    and kept its errors off stderr: the plant's refusals were silent)."""
+    from lic.scenario import default_scenario
+    from lic.ssp import export_ssp
+    scenario = default_scenario()
+    ssp = export_ssp(scenario, tmp_path / "system.ssp", fmus=fmus)
+    # 20 steps: ecos 0.7.2 itself dies of SIGFPE in its progress report for fewer than 10
+    proc = run_ecos(ecos, ssp, tmp_path, 0.2, 0.01, "--parameterSet", scenario.name)
+    for fmu in ("LearningImpedanceController.fmu", "ScaraPlant.fmu"):
+        assert f"{fmu}] doStep: the communication step 0.01 s is not a whole multiple" in proc.stderr, \
+            (fmu, proc.stderr[-2000:])
+
+
 def test_libcosim_two_sample_steps_give_the_one_sample_run(fmus):
     """The plant alone on libcosim's nanosecond clock (h = 4 098 361 ns, per-step h_j with
     round-off): steps of 2 h give every second sample of the 1-h run, bit for bit."""
