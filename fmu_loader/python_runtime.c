@@ -32,6 +32,8 @@
 #endif
 #include <dirent.h>
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <limits.h>
 #include <pthread.h>
 #include <stdarg.h>
@@ -39,6 +41,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <strings.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -667,6 +670,12 @@ static int try_candidate(candidate_t *c, const build_config_t *b)
         return -1;
     }
     int rc = configure_interpreter(c->site, c->nsite, c->venv, c->system_site, b);
+    PyObj mark = lic_bridge("mark_started"); /* for the process's other FMUs: a C host */
+    PyObj none = P.TupleNew(0);
+    PyObj marked = mark && none ? P.ObjectCall(mark, none, NULL) : NULL;
+    xdecref(marked);
+    xdecref(none);
+    P.ErrClear();
     P.EvalSaveThread(); /* release the GIL: every FMI call takes it (lic_gil_enter) */
     return rc == 0 ? 1 : -1;
 }
@@ -686,13 +695,17 @@ static int existing_interpreter(const build_config_t *b)
     PyObj host = lic_bridge("host_python");
     PyObj args = P.TupleNew(0);
     PyObj who = host && args ? P.ObjectCall(host, args, NULL) : NULL;
-    if (who && P.TupleSize(who) == 3) {
+    if (who && P.TupleSize(who) == 4) {
         char exe[PATH_MAX], version[32], prefix[PATH_MAX];
         lic_copy_text(P.TupleGetItem(who, 0), exe, sizeof exe);
         lic_copy_text(P.TupleGetItem(who, 1), version, sizeof version);
         lic_copy_text(P.TupleGetItem(who, 2), prefix, sizeof prefix);
+        /* started by another FMU's library of this layer: a C host, not a Python one */
+        if (P.TupleGetItem(who, 3) == P.True) g_in_python_host = 0;
         snprintf(g_host_python, sizeof g_host_python, "%s", exe);
-        report("  0. the Python of this process: %s (Python %s, prefix %s)\n", exe, version, prefix);
+        report("  0. the Python %s: %s (Python %s, prefix %s)\n",
+               g_in_python_host ? "of this process" : "another FMU of this process started", exe,
+               version, prefix);
     } else {
         P.ErrClear();
         report("  0. the Python of this process\n");
@@ -795,10 +808,44 @@ static const char *FIX_HINT =
     "the libpython3.X.so file itself) or write that path into resources/" USER_FILE
     " inside the FMU. See docs/hosts.md of the learning-impedance-control project.";
 
+/* A lock shared by every FMU library of this layer in the process, held while one of them
+ * finds or starts Python. g_lock is this library's own: two FMUs (or one FMU unpacked twice)
+ * are two libraries with their own statics, and a C host that instantiates them on two
+ * threads at once made both start Python (Py_InitializeEx twice at the same time: "Fatal
+ * Python error: error reading frozen getpath.py", SIGSEGV). The libraries share no memory,
+ * so the lock is flock on /proc/self: that directory is the process's own (another process,
+ * a forked child too, opens another one) and the lock ends with the process. Without /proc
+ * there is no lock (-1), as before. A thread that holds the GIL (a Python host whose binding
+ * calls with the GIL held) takes no lock: the interpreter is running, there is nothing to
+ * start, and waiting would deadlock with a lock holder that waits for the GIL. */
+static int process_lock(void)
+{
+    int (*is_init)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "Py_IsInitialized");
+    int (*holds_gil)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Check");
+    if (is_init && holds_gil && is_init() && holds_gil()) return -1;
+    int fd = open("/proc/self", O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+    if (fd < 0) return -1;
+    while (flock(fd, LOCK_EX) != 0) {
+        if (errno != EINTR) {
+            close(fd);
+            return -1;
+        }
+    }
+    return fd;
+}
+
+static void process_unlock(int fd)
+{
+    if (fd < 0) return;
+    flock(fd, LOCK_UN); /* explicit: a child forked meanwhile holds a copy of the descriptor */
+    close(fd);
+}
+
 int lic_python_ready(const char *resources, const char **info)
 {
     pthread_mutex_lock(&g_lock);
     if (g_state == 0) {
+        int process = process_lock();
         g_report_len = 0;
         g_report[0] = g_info[0] = '\0';
         report("This FMU runs Python code and needs a Python 3 interpreter with the FMU's requirements "
@@ -817,6 +864,7 @@ int lic_python_ready(const char *resources, const char **info)
         } else if (g_state < 0) {
             report("%s", FIX_HINT);
         }
+        process_unlock(process);
     }
     int state = g_state;
     pthread_mutex_unlock(&g_lock);
