@@ -28,14 +28,15 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from lic_controller.parameters import ParameterError
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.collections import LineCollection
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from lic_controller.parameters import ParameterError  # noqa: E402
-
-from .metrics import contact_coordinate, contact_force  # noqa: E402
-from .results.reader import (read_final_profile, read_reference, read_scenario,  # noqa: E402
+from .metrics import contact_coordinate, contact_force
+from .results.reader import (read_final_profile, read_reference, read_scenario,
                              read_summary, read_trial, series_trials)
 
 PLOTS = ("impedance_error.png", "trajectory_error.png", "trajectory.png", "feedforward.png",
@@ -169,7 +170,7 @@ class _Run:
 
     @property
     def colours(self) -> dict:
-        shades = plt.get_cmap("plasma")(np.linspace(0.0, 0.82, max(len(self.trials), 2)))
+        shades = matplotlib.colormaps["plasma"](np.linspace(0.0, 0.82, max(len(self.trials), 2)))
         return {k: shades[i] for i, k in enumerate(self.trials)}
 
     @property
@@ -231,62 +232,68 @@ def _trajectory_error(run: _Run, path: Path) -> Path:
 
 def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str, title: str) -> Path:
     """Every axis: the trials together (left, bulk scale) and the last alone (right)."""
-    fig = plt.figure(figsize=(12, run.height), layout="constrained")
-    axes = fig.subplots(run.n, 2, sharex=True, gridspec_kw={"width_ratios": [1.9, 1]})
+    fig, axes = _figure(12, run.height, run.n, 2, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.1,
+                        wspace=_LEFT + 0.1, legend_rows=_legend_rows(12, len(run.trials)),
+                        width_ratios=[1.9, 1])
     t, colours = run.time, run.colours
     for i in range(run.n):
         left, right = axes[i]
         curves = {k: signal(run.data[k])[:, i] * scales[i] for k in run.trials}
         start = start_transient(curves)
-        for k, y in curves.items():
-            left.plot(t, y, lw=1.7 if k == run.last else 1.0, color=colours[k],
-                      label=f"trial {k}", zorder=3 if k == run.last else 2)
-        left.set_title(_clip_start(left, t, curves, start, units[i]), fontsize=8, loc="left",
+        _trial_curves(left, t, curves, colours, run.last)
+        left.set_title(_clip_start(left, t, curves, start, units[i]), fontsize=8, loc="left", y=1.0,
                        color="0.3")
         y = curves[run.last]
         right.plot(t, y, lw=1.2, color=colours[run.last])
         right.axhline(0.0, color="0.5", lw=0.6)
         note = _clip_start(right, t, {run.last: y}, start, units[i])
         right.set_title("; ".join(filter(None, (f"RMS {np.sqrt(np.mean(y ** 2)):.3g} {units[i]}",
-                                                note))), fontsize=8, loc="left", color="0.3")
+                                                note))), fontsize=8, loc="left", y=1.0, color="0.3")
         for ax in (left, right):
             ax.set_ylabel(f"{symbol}  {run.names[i]} [{units[i]}]")
-        for ax in (left, right):
             ax.grid(True, alpha=0.3)
     for ax in axes[-1]:
         ax.set_xlabel("time t [s]")
-    fig.suptitle(f"{title}; right: trial {run.last} at its own scale")
-    _legend_below(fig, axes[0, 0])
+    _suptitle(fig, f"{title}; right: trial {run.last} at its own scale")
+    _legend_below(fig, *_trial_handles(run, "trial {}"))
     return _save(fig, path)
 
 
 def _trajectory(run: _Run, path: Path) -> Path:
-    fig = plt.figure(figsize=(10, run.height), layout="constrained")
-    axes = fig.subplots(run.n, 1, sharex=True)
+    if run.word == "joint":
+        title = ("Joint positions X against the reference X_d (33); z1 with the plane X_s "
+                 "of each trial (dotted)")
+    axis = _contact_axis(run)
+    if run.word != "joint":
+        title = ("Task-space position X (tool point [mm], rotation vector from the start "
+                 "[rad]) against the reference X_d"
+                 + (f";\n{run.names[axis]} with the plane X_s of each trial (dotted)"
+                    if axis is not None else ""))
+    lines = title.count("\n") + 1
+    reference = "reference X_d (33)" if run.word == "joint" else "reference X_d"
+    handles, labels = _trial_handles(run, "trial {}")
+    handles.append(Line2D([], [], color="k", ls="--", lw=1.1))
+    labels.append(reference)
+    if axis is not None:
+        handles.append(_PLANE_HANDLE())
+        labels.append(_PLANE_LABEL)
+    fig, axes = _figure(10, run.height, run.n, 1, top=_SUPTITLE * lines,
+                        legend_rows=_legend_rows(10, len(labels)))
+    axes = axes[:, 0]
     t, colours = run.time, run.colours
     scales = tuple(1e3 if u == "m" else 1.0 for u in run.units)
     units = tuple("mm" if u == "m" else "rad" for u in run.units)
-    reference = "reference X_d (33)" if run.word == "joint" else "reference X_d"
     for i, ax in enumerate(axes):
-        for k in run.trials:
-            ax.plot(t, run.data[k]["X"][:, i] * scales[i], color=colours[k],
-                    lw=1.7 if k == run.last else 1.0, label=f"trial {k}")
-        ax.plot(t, run.xd[:, i] * scales[i], "k--", lw=1.1, label=reference)
+        _trial_curves(ax, t, {k: run.data[k]["X"][:, i] * scales[i] for k in run.trials},
+                      colours, run.last)
+        ax.plot(t, run.xd[:, i] * scales[i], "k--", lw=1.1)
         ax.set_ylabel(f"{run.names[i]} [{units[i]}]")
         ax.grid(True, alpha=0.3)
-    axis = _contact_axis(run)
     if axis is not None:
         _plane_heights(axes[axis], run, 1e3)
     axes[-1].set_xlabel("time t [s]")
-    if run.word == "joint":
-        fig.suptitle("Joint positions X against the reference X_d (33); z1 with the plane X_s "
-                     "of each trial (dotted)")
-    else:
-        fig.suptitle("Task-space position X (tool point [mm], rotation vector from the start "
-                     "[rad]) against the reference X_d"
-                     + (f"; {run.names[axis]} with the plane X_s of each trial (dotted)"
-                        if axis is not None else ""))
-    _legend_below(fig, axes[0])
+    _suptitle(fig, title)
+    _legend_below(fig, handles, labels)
     return _save(fig, path)
 
 
@@ -301,27 +308,29 @@ def _contact_axis(run: _Run):
 
 
 def _feedforward(run: _Run, path: Path) -> Path:
-    fig = plt.figure(figsize=(10, run.height), layout="constrained")
-    axes = fig.subplots(run.n, 1, sharex=True)
+    handles, labels = _trial_handles(run, "m_{}")
+    if run.final is not None:
+        handles.append(Line2D([], [], color="k", ls="--", lw=1.0))
+        labels.append(f"final_profile: m after trial {run.recorded[-1]}")
+    fig, axes = _figure(10, run.height, run.n, 1, legend_rows=_legend_rows(10, len(labels)))
+    axes = axes[:, 0]
     t, colours = run.time, run.colours
-    final_label = f"final_profile: m after trial {run.recorded[-1]}"
     for i, ax in enumerate(axes):
-        for k in run.trials:
-            ax.plot(t, run.data[k]["m"][:, i], color=colours[k],
-                    lw=1.7 if k == run.last else 1.0, label=f"m_{k}")
+        _trial_curves(ax, t, {k: run.data[k]["m"][:, i] for k in run.trials}, colours, run.last)
         if run.final is not None:
-            ax.plot(t, run.final[:, i], "k--", lw=1.0, label=final_label)
+            ax.plot(t, run.final[:, i], "k--", lw=1.0)
         ax.set_ylabel(f"m {run.names[i]} [{run.force_units[i]}]")
         ax.grid(True, alpha=0.3)
     axes[-1].set_xlabel("time t [s]")
-    fig.suptitle("Learned feedforward m_k (14) used in trial k (m_0 = 0: feedback only)")
-    _legend_below(fig, axes[0])
+    _suptitle(fig, "Learned feedforward m_k (14) used in trial k (m_0 = 0: feedback only)")
+    _legend_below(fig, handles, labels)
     return _save(fig, path)
 
 
 def _contact_force(run: _Run, path: Path) -> Path:
-    fig = plt.figure(figsize=(12, 6.4), layout="constrained")
-    top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [1, 1.3]})
+    fig, axes = _figure(12, 6.4, 2, 1, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.15,
+                        height_ratios=[1, 1.3])
+    top, bottom = axes[:, 0]
     t, colours = run.time, run.colours
     scara = run.word == "joint"
     along = (lambda x: x[:, 0]) if run.scenario is None else (
@@ -329,50 +338,53 @@ def _contact_force(run: _Run, path: Path) -> Path:
     push = (lambda f: f[:, 0]) if run.scenario is None else (
         lambda f: contact_force(run.scenario, f))
     coordinate = "z1" if scara else "n · p"
-    top.plot(t, along(run.xd) * 1e3, "k--", lw=1.1,
-             label="reference z1_d (33)" if scara else "reference n · p_d")
+    top.plot(t, along(run.xd) * 1e3, "k--", lw=1.1)
+    handles = [Line2D([], [], color="k", ls="--", lw=1.1), _PLANE_HANDLE()]
+    labels = ["reference z1_d (33)" if scara else "reference n · p_d", _PLANE_LABEL]
+    forces, onsets = {}, {}
     for k in run.trials:
-        d, c = run.data[k], colours[k]
-        lw = 1.7 if k == run.last else 1.0
-        top.plot(t, along(d["X"]) * 1e3, color=c, lw=lw)
-        f = push(d["F"])
-        bottom.plot(t, f, color=c, lw=lw, label=_contact_label(k, t, f, run.heights.get(k)))
+        forces[k] = f = push(run.data[k]["F"])
+        handles.append(Line2D([], [], color=colours[k], lw=1.7 if k == run.last else 1.0))
+        labels.append(_contact_label(k, t, f, run.heights.get(k)))
         touching = np.flatnonzero(f > 0.0)
         if touching.size:
-            onset = t[touching[0]]
-            for ax in (top, bottom):
-                ax.axvline(onset, color=c, lw=0.7, ls=":")
-            bottom.plot([onset], [0.0], marker="v", ms=7, color=c, clip_on=False, zorder=4)
+            onsets[k] = t[touching[0]]
+    _trial_curves(top, t, {k: along(run.data[k]["X"]) * 1e3 for k in run.trials}, colours,
+                  run.last)
+    _trial_curves(bottom, t, forces, colours, run.last)
+    for ax in (top, bottom):
+        _onset_lines(ax, onsets, colours)
+    if onsets:
+        bottom.scatter(list(onsets.values()), np.zeros(len(onsets)), marker="v", s=49,
+                       c=[colours[k] for k in onsets], clip_on=False, zorder=4)
     _plane_heights(top, run, 1e3)
     top.set_ylabel(f"{coordinate} [mm]")
     if scara:
         top.set_title("z axis and the plane height X_s of each trial (dotted); contact while "
-                      "z1 < X_s", fontsize=9, loc="left")
+                      "z1 < X_s", fontsize=9, loc="left", y=1.0)
         bottom.set_ylabel("contact force f1 [N]")
     else:
         normal = ", ".join(f"{v:g}" for v in run.scenario.environment.normal)
         top.set_title(f"the tool point along the plane's normal n = [{normal}] and the plane "
                       "height X_s of each trial (dotted); contact while n · p < X_s",
-                      fontsize=9, loc="left")
+                      fontsize=9, loc="left", y=1.0)
         bottom.set_ylabel("contact force |F| [N]")
     bottom.set_title("contact force; ▼ and the vertical dotted line: contact onset",
-                     fontsize=9, loc="left")
+                     fontsize=9, loc="left", y=1.0)
     bottom.set_xlabel("time t [s]")
     for ax in (top, bottom):
         ax.grid(True, alpha=0.3)
-    fig.suptitle("Contact with the plane (Fig. 11)")
-    handles, labels = bottom.get_legend_handles_labels()
-    h2, l2 = top.get_legend_handles_labels()
-    fig.legend(h2 + handles, l2 + labels, loc="outside right upper", fontsize=8,
-               title="trial: plane X_s, contact", title_fontsize=8)
+    _suptitle(fig, "Contact with the plane (Fig. 11)")
+    _legend_right(fig, handles, labels, fontsize=8, title="trial: plane X_s, contact",
+                  title_fontsize=8)
     return _save(fig, path)
 
 
 def _rms_per_trial(run: _Run, path: Path) -> Path:
     rms = np.array([m["rms_impedance_error"] for m in run.summary["trials"]])
     trials = [m["trial"] for m in run.summary["trials"]]   # every recorded trial's measures
-    fig = plt.figure(figsize=(9, 4.6), layout="constrained")
-    ax = fig.subplots()
+    fig, axes = _figure(9, 4.6, 1, 1, top=_SUPTITLE + _TITLE)
+    ax = axes[0, 0]
     for i in range(run.n):
         ax.semilogy(trials, rms[:, i], "o-" if len(trials) <= 200 else "-", ms=3,
                     label=f"{run.names[i]} [{run.force_units[i]}]")
@@ -382,10 +394,94 @@ def _rms_per_trial(run: _Run, path: Path) -> Path:
     ratio = rms[-1] / rms[0]
     ax.set_title("last / first trial: " + ", ".join(f"{run.names[i]} {ratio[i]:.3g}"
                                                      for i in range(run.n)),
-                 fontsize=9, loc="left")
-    fig.suptitle("RMS impedance error (36) per trial")
-    fig.legend(loc="outside right upper", fontsize=9)
+                 fontsize=9, loc="left", y=1.0)
+    _suptitle(fig, "RMS impedance error (36) per trial")
+    _legend_right(fig, *ax.get_legend_handles_labels(), fontsize=9)
     return _save(fig, path)
+
+
+# -- layout ------------------------------------------------------------------------------
+# The figures sit at fixed margins [in] instead of matplotlib's constrained layout, which
+# measured every tick label of every axes twice per figure (40 % of the plots' time).
+# The margins hold the longest tick labels these figures have (``-0.0006``, ``−10²``) and
+# their axis labels, and the axes' titles and y labels sit at fixed places too; only the
+# legends beside the axes are measured (their text alone).
+
+_LEFT = 0.85       # tick labels and the y label left of an axes
+_RIGHT = 0.25
+_BOTTOM = 0.5      # tick labels and the x label under the lowest axes
+_SUPTITLE = 0.32   # a line of the figure's title
+_TITLE = 0.22      # an axes' own title (fontsize 8-9)
+_ROW_GAP = 0.14
+_YLABEL = 0.3      # from the left margin's edge to the y label's side towards the axes
+_LEGEND_ROW = 0.2  # a row of the legend under the axes (fontsize 9)
+
+
+def _figure(width: float, height: float, rows: int, cols: int, *, top: float = _SUPTITLE,
+            hspace: float = _ROW_GAP, wspace: float = 0.0, legend_rows: int = 0, **grid):
+    """A figure of ``rows`` x ``cols`` axes (shared x) at fixed margins [in]; ``legend_rows``
+    rows of legend fit under them. Returns the figure and the (rows, cols) axes."""
+    fig = Figure(figsize=(width, height), dpi=DPI)
+    FigureCanvasAgg(fig)
+    bottom = _BOTTOM + (legend_rows * _LEGEND_ROW + 0.12 if legend_rows else 0.0)
+    inner_w, inner_h = width - _LEFT - _RIGHT, height - top - bottom
+    axes = fig.subplots(rows, cols, sharex=True, squeeze=False, gridspec_kw=dict(
+        left=_LEFT / width, right=1.0 - _RIGHT / width, top=1.0 - top / height,
+        bottom=bottom / height,
+        wspace=wspace / ((inner_w - (cols - 1) * wspace) / cols),
+        hspace=hspace / ((inner_h - (rows - 1) * hspace) / rows), **grid))
+    return fig, axes
+
+
+def _suptitle(fig, text: str) -> None:
+    fig.suptitle(text, y=1.0 - 0.06 / fig.get_figheight(), va="top")
+
+
+def _legend_rows(width: float, entries: int) -> int:
+    per_row = max(1, int(width / 1.45))
+    return -(-entries // per_row)
+
+
+def _legend_below(fig, handles, labels) -> None:
+    """One legend for the figure, under its axes (never over the data): the room
+    :func:`_figure` left for ``_legend_rows`` rows."""
+    rows = _legend_rows(fig.get_figwidth(), len(labels))
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncol=-(-len(labels) // rows), fontsize=9, frameon=False)
+
+
+def _legend_right(fig, handles, labels, **style) -> None:
+    """One legend at the figure's upper right; the axes shrink to leave it its width."""
+    legend = fig.legend(handles, labels, loc="upper right", bbox_to_anchor=(1.0, 1.0), **style)
+    width = legend.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
+    grid = fig.axes[0].get_subplotspec().get_gridspec()
+    grid.right = 1.0 - (width + 0.15) / fig.get_figwidth()
+    for ax in fig.axes:
+        ax.set_position(ax.get_subplotspec().get_position(fig))
+
+
+def _trial_curves(ax, t, curves: dict, colours: dict, last: int) -> None:
+    """The trials' curves as one collection (one artist, not one per trial), the last on top
+    and thicker."""
+    order = [k for k in curves if k != last] + [k for k in curves if k == last]
+    ax.add_collection(LineCollection(
+        [np.column_stack((t, curves[k])) for k in order], colors=[colours[k] for k in order],
+        linewidths=[1.7 if k == last else 1.0 for k in order], zorder=2))
+    ax.autoscale_view()
+
+
+def _trial_handles(run: _Run, label: str):
+    """Legend entries for the trials' curves of :func:`_trial_curves`."""
+    return ([Line2D([], [], color=run.colours[k], lw=1.7 if k == run.last else 1.0)
+             for k in run.trials], [label.format(k) for k in run.trials])
+
+
+def _onset_lines(ax, onsets: dict, colours: dict) -> None:
+    """Each trial's contact onset as a vertical dotted line (one collection)."""
+    if onsets:
+        ax.add_collection(LineCollection(
+            [((x, 0.0), (x, 1.0)) for x in onsets.values()], transform=ax.get_xaxis_transform(),
+            colors=[colours[k] for k in onsets], linewidths=0.7, linestyles=":"), autolim=False)
 
 
 # -- pieces ------------------------------------------------------------------------------
@@ -441,13 +537,20 @@ def _clip_start(ax, t, curves: dict, start: int, unit: str) -> str:
     return f"0-{t[start - 1]:.2f} s (shaded) off scale: {', '.join(peaks)} {unit}"
 
 
+_PLANE_LABEL = "plane X_s (dotted)"
+
+
+def _PLANE_HANDLE():
+    return Line2D([], [], color="0.3", lw=0.9, ls=":")
+
+
 def _plane_heights(ax, run: _Run, scale: float) -> None:
+    """Each trial's plane height X_s, dotted in its colour."""
     colours = run.colours
     for k in run.trials:
         h = run.heights.get(k)
         if h is not None:
             ax.axhline(h * scale, color=colours[k], lw=0.9, ls=":")
-    ax.plot([], [], color="0.3", lw=0.9, ls=":", label="plane X_s (dotted)")
 
 
 def _contact_label(k: int, t, f, height) -> str:
@@ -459,16 +562,18 @@ def _contact_label(k: int, t, f, height) -> str:
     return f"trial {k}: {where}, {t[touching[0]]:.2f} s - {end}"
 
 
-def _legend_below(fig, ax) -> None:
-    """One legend for the figure, under its axes (never over the data)."""
-    handles, labels = ax.get_legend_handles_labels()
-    per_row = max(1, int(fig.get_figwidth() / 1.45))
-    rows = -(-len(labels) // per_row)
-    fig.legend(handles, labels, loc="outside lower center", ncol=-(-len(labels) // rows),
-               fontsize=9, frameon=False)
-
-
 def _save(fig, path: Path) -> Path:
+    _place_ylabels(fig)
     fig.savefig(path, dpi=DPI)
-    plt.close(fig)
     return path
+
+
+def _place_ylabels(fig) -> None:
+    """Every y label at ``_YLABEL`` [in] right of what lies left of its axes (the figure's
+    edge or the axes beside it), instead of where matplotlib would put it after measuring
+    every tick label of the axes sharing its x axis."""
+    boxes = [ax.get_position() for ax in fig.axes]
+    for ax, box in zip(fig.axes, boxes):
+        edge = max([b.x1 for b in boxes if b.x1 <= box.x0] + [0.0])
+        ax.yaxis.set_label_coords((edge + _YLABEL / fig.get_figwidth() - box.x0) / box.width,
+                                  0.5)
