@@ -140,3 +140,22 @@ def test_a_run_that_keeps_some_time_series_plots_only_those(tmp_path, capsys):
     assert main(["plot", str(out), "--trials", "4", "--out", str(tmp_path / "p")]) == 2
     err = capsys.readouterr().err
     assert "= 4 is invalid" in err and str(kept) in err
+
+
+def test_a_figure_drawn_again_on_an_emptied_one_is_the_same_picture(run_dir, tmp_path):
+    # plot_results draws figures of one shape on one set of axes, emptied in between
+    # (impedance and trajectory error; trajectory and feedforward): each PNG is, pixel for
+    # pixel, the one a figure of its own gives, for the default trials and for another set
+    import dataclasses
+
+    from lic import plots
+    out, _ = run_dir
+    figures = (plots._impedance_error, plots._trajectory_error, plots._trajectory,
+               plots._feedforward, plots._contact_force, plots._rms_per_trial)
+    for trials in (None, [2]):
+        together = plot_results(out, trials=trials, out=tmp_path / "together")
+        run = plots._read(out, trials)
+        for path, draw in zip(together, figures):
+            alone = draw(dataclasses.replace(run, figures={}), tmp_path / f"alone-{path.name}")
+            same = matplotlib.image.imread(path) == matplotlib.image.imread(alone)
+            assert same.all(), (trials, path.name)

@@ -24,7 +24,7 @@ push ``|F|``.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -34,6 +34,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from .metrics import contact_coordinate, contact_force
 from .results.reader import (read_final_profile, read_reference, read_scenario,
@@ -131,6 +132,7 @@ class _Run:
     heights: dict     # trial -> contact height X_s [m]
     final: np.ndarray | None
     scenario: object = None   # lic.scenario.Scenario of the run
+    figures: dict = field(default_factory=dict)   # figures to draw again, by shape (_figure)
 
     @property
     def n(self) -> int:
@@ -232,7 +234,7 @@ def _trajectory_error(run: _Run, path: Path) -> Path:
 
 def _overlay_and_last(run: _Run, path: Path, signal, scales, units, symbol: str, title: str) -> Path:
     """Every axis: the trials together (left, bulk scale) and the last alone (right)."""
-    fig, axes = _figure(12, run.height, run.n, 2, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.1,
+    fig, axes = _figure(run, 12, run.height, run.n, 2, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.1,
                         wspace=_LEFT + 0.1, legend_rows=_legend_rows(12, len(run.trials)),
                         width_ratios=[1.9, 1])
     t, colours = run.time, run.colours
@@ -277,7 +279,7 @@ def _trajectory(run: _Run, path: Path) -> Path:
     if axis is not None:
         handles.append(_PLANE_HANDLE())
         labels.append(_PLANE_LABEL)
-    fig, axes = _figure(10, run.height, run.n, 1, top=_SUPTITLE * lines,
+    fig, axes = _figure(run, 10, run.height, run.n, 1, top=_SUPTITLE * lines,
                         legend_rows=_legend_rows(10, len(labels)))
     axes = axes[:, 0]
     t, colours = run.time, run.colours
@@ -312,7 +314,7 @@ def _feedforward(run: _Run, path: Path) -> Path:
     if run.final is not None:
         handles.append(Line2D([], [], color="k", ls="--", lw=1.0))
         labels.append(f"final_profile: m after trial {run.recorded[-1]}")
-    fig, axes = _figure(10, run.height, run.n, 1, legend_rows=_legend_rows(10, len(labels)))
+    fig, axes = _figure(run, 10, run.height, run.n, 1, legend_rows=_legend_rows(10, len(labels)))
     axes = axes[:, 0]
     t, colours = run.time, run.colours
     for i, ax in enumerate(axes):
@@ -328,7 +330,7 @@ def _feedforward(run: _Run, path: Path) -> Path:
 
 
 def _contact_force(run: _Run, path: Path) -> Path:
-    fig, axes = _figure(12, 6.4, 2, 1, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.15,
+    fig, axes = _figure(run, 12, 6.4, 2, 1, top=_SUPTITLE + _TITLE, hspace=_TITLE + 0.15,
                         height_ratios=[1, 1.3])
     top, bottom = axes[:, 0]
     t, colours = run.time, run.colours
@@ -383,11 +385,12 @@ def _contact_force(run: _Run, path: Path) -> Path:
 def _rms_per_trial(run: _Run, path: Path) -> Path:
     rms = np.array([m["rms_impedance_error"] for m in run.summary["trials"]])
     trials = [m["trial"] for m in run.summary["trials"]]   # every recorded trial's measures
-    fig, axes = _figure(9, 4.6, 1, 1, top=_SUPTITLE + _TITLE)
+    fig, axes = _figure(run, 9, 4.6, 1, 1, top=_SUPTITLE + _TITLE)
     ax = axes[0, 0]
     for i in range(run.n):
         ax.semilogy(trials, rms[:, i], "o-" if len(trials) <= 200 else "-", ms=3,
                     label=f"{run.names[i]} [{run.force_units[i]}]")
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))   # trials, not 0.25 of one
     ax.set_xlabel("trial k")
     ax.set_ylabel("RMS of w_k (36) [N, N m]")
     ax.grid(True, which="both", alpha=0.3)
@@ -417,10 +420,19 @@ _YLABEL = 0.3      # from the left margin's edge to the y label's side towards t
 _LEGEND_ROW = 0.2  # a row of the legend under the axes (fontsize 9)
 
 
-def _figure(width: float, height: float, rows: int, cols: int, *, top: float = _SUPTITLE,
-            hspace: float = _ROW_GAP, wspace: float = 0.0, legend_rows: int = 0, **grid):
+def _figure(run: _Run, width: float, height: float, rows: int, cols: int, *,
+            top: float = _SUPTITLE, hspace: float = _ROW_GAP, wspace: float = 0.0,
+            legend_rows: int = 0, **grid):
     """A figure of ``rows`` x ``cols`` axes (shared x) at fixed margins [in]; ``legend_rows``
-    rows of legend fit under them. Returns the figure and the (rows, cols) axes."""
+    rows of legend fit under them. Returns the figure and the (rows, cols) axes.
+
+    A figure of a shape drawn before (impedance and trajectory error; trajectory and
+    feedforward) is that one emptied (:func:`_emptied`): its axes and their ticks, most of
+    a figure's cost, are made once."""
+    key = (width, height, rows, cols, top, hspace, wspace, legend_rows, repr(sorted(grid.items())))
+    if key in run.figures:
+        fig, axes = run.figures[key]
+        return _emptied(fig), axes
     fig = Figure(figsize=(width, height), dpi=DPI)
     FigureCanvasAgg(fig)
     bottom = _BOTTOM + (legend_rows * _LEGEND_ROW + 0.12 if legend_rows else 0.0)
@@ -430,7 +442,25 @@ def _figure(width: float, height: float, rows: int, cols: int, *, top: float = _
         bottom=bottom / height,
         wspace=wspace / ((inner_w - (cols - 1) * wspace) / cols),
         hspace=hspace / ((inner_h - (rows - 1) * hspace) / rows), **grid))
+    run.figures[key] = fig, axes
     return fig, axes
+
+
+def _emptied(fig):
+    """``fig`` without what was drawn on it: legends, curves, shading, titles, labels; its
+    axes scale to the data again."""
+    for legend in list(fig.legends):
+        legend.remove()
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.collections, *ax.patches, *ax.texts]:
+            artist.remove()
+        for loc in ("left", "center", "right"):
+            ax.set_title("", loc=loc)
+        ax.set_xlabel("")
+        ax.set_ylabel("")
+        ax.relim()
+        ax.set_autoscale_on(True)
+    return fig
 
 
 def _suptitle(fig, text: str) -> None:
