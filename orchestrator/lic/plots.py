@@ -58,6 +58,10 @@ MAX_CURVES = 8
 
 DPI = 100
 
+PNG_COMPRESSION = 3
+"""zlib level of the PNGs: 3 encodes in about 30 % less time than PIL's default 6, for files about 10 %
+larger (lossless either way)."""
+
 
 def default_trials(recorded, max_curves: int = MAX_CURVES) -> list[int]:
     """The trials drawn by default: all if there are at most ``max_curves``, otherwise the
@@ -594,7 +598,7 @@ def _contact_label(k: int, t, f, height) -> str:
 
 def _save(fig, path: Path) -> Path:
     _place_ylabels(fig)
-    fig.savefig(path, dpi=DPI)
+    fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     return path
 
 
