@@ -59,8 +59,8 @@ MAX_CURVES = 8
 DPI = 100
 
 PNG_COMPRESSION = 3
-"""zlib level of the PNGs: 3 encodes in about 30 % less time than PIL's default 6, for files about 10 %
-larger (lossless either way)."""
+"""zlib level of the PNGs: 3 encodes in about 30 % less time than PIL's default 6, for
+files about 10 % larger (lossless either way)."""
 
 
 def default_trials(recorded, max_curves: int = MAX_CURVES) -> list[int]:
