@@ -421,6 +421,7 @@ _SUPTITLE = 0.32   # a line of the figure's title
 _TITLE = 0.22      # an axes' own title (fontsize 8-9)
 _ROW_GAP = 0.14
 _YLABEL = 0.3      # from the left margin's edge to the y label's side towards the axes
+_XLABEL = 0.29    # from an axes' lower edge to its x label's top
 _LEGEND_ROW = 0.2  # a row of the legend under the axes (fontsize 9)
 
 
@@ -597,17 +598,19 @@ def _contact_label(k: int, t, f, height) -> str:
 
 
 def _save(fig, path: Path) -> Path:
-    _place_ylabels(fig)
+    _place_labels(fig)
     fig.savefig(path, dpi=DPI, pil_kwargs={"compress_level": PNG_COMPRESSION})
     return path
 
 
-def _place_ylabels(fig) -> None:
+def _place_labels(fig) -> None:
     """Every y label at ``_YLABEL`` [in] right of what lies left of its axes (the figure's
-    edge or the axes beside it), instead of where matplotlib would put it after measuring
-    every tick label of the axes sharing its x axis."""
+    edge or the axes beside it) and every x label ``_XLABEL`` [in] under its axes, instead
+    of where matplotlib would put them after measuring every tick label of the axes sharing
+    their x axis."""
     boxes = [ax.get_position() for ax in fig.axes]
     for ax, box in zip(fig.axes, boxes):
         edge = max([b.x1 for b in boxes if b.x1 <= box.x0] + [0.0])
         ax.yaxis.set_label_coords((edge + _YLABEL / fig.get_figwidth() - box.x0) / box.width,
                                   0.5)
+        ax.xaxis.set_label_coords(0.5, -_XLABEL / (box.height * fig.get_figheight()))
