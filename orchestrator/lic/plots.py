@@ -410,18 +410,19 @@ def _rms_per_trial(run: _Run, path: Path) -> Path:
 # -- layout ------------------------------------------------------------------------------
 # The figures sit at fixed margins [in] instead of matplotlib's constrained layout, which
 # measured every tick label of every axes twice per figure (40 % of the plots' time).
-# The margins hold the longest tick labels these figures have (``-0.0006``, ``−10²``) and
-# their axis labels, and the axes' titles and y labels sit at fixed places too; only the
-# legends beside the axes are measured (their text alone).
+# The margins hold the y label and tick labels of up to 8 characters (``−0.00025``, 0.5 in;
+# matplotlib writes smaller or larger numbers with an offset or a power of ten), and the
+# axes' titles and x and y labels sit at fixed places too; only the legends beside the axes
+# are measured (their text alone).
 
-_LEFT = 0.85       # tick labels and the y label left of an axes
+_LEFT = 0.95       # tick labels and the y label left of an axes
 _RIGHT = 0.25
 _BOTTOM = 0.5      # tick labels and the x label under the lowest axes
 _SUPTITLE = 0.32   # a line of the figure's title
 _TITLE = 0.22      # an axes' own title (fontsize 8-9)
 _ROW_GAP = 0.14
-_YLABEL = 0.3      # from the left margin's edge to the y label's side towards the axes
-_XLABEL = 0.29    # from an axes' lower edge to its x label's top
+_YLABEL = 0.27     # from the left margin's edge to the y label's side towards the axes
+_XLABEL = 0.29     # from an axes' lower edge to its x label's top
 _LEGEND_ROW = 0.2  # a row of the legend under the axes (fontsize 9)
 
 
