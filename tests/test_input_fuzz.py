@@ -45,7 +45,11 @@ def lic(*args) -> tuple[int, str]:
 
 
 def assert_clean(code, err):
-    assert code in (0, 2), (code, err)
+    """Exit 0 (ran), 2 (refused, saying why), or 1 only where a valid scenario's trial was
+    stopped by the run itself (a divergence bound or a plant fault: the documented exit of a
+    failed trial, its one line naming the trial); never a traceback."""
+    stopped = code == 1 and err.startswith("lic run: trial ") and " was stopped (" in err
+    assert code in (0, 2) or stopped, (code, err)
     assert "Traceback" not in err, err
     if code == 2:
         assert err.strip(), "a refusal says why"
@@ -111,9 +115,16 @@ def scenario_tables(draw):
                     table[key] = draw(st.one_of(toml_scalars, st.floats(1e-3, 0.05)))
                 else:
                     sample = default.get(key, 0.0)
-                    like = (st.lists(st.floats(-5 * abs(sample[0]) - 1, 5 * abs(sample[0]) + 1),
-                                     min_size=3, max_size=3) if isinstance(sample, list)
-                            else st.just(sample))
+                    like = st.just(sample)
+                    if isinstance(sample, list):
+                        # lists like the default's: numbers near it, or the kind of its items
+                        # (controller.units defaults to [] and holds strings)
+                        first = sample[0] if sample else ""
+                        item = (st.sampled_from(["m", "rad", "deg", ""]) if isinstance(first, str)
+                                else st.booleans() if isinstance(first, bool)
+                                else st.floats(-5 * abs(first) - 1, 5 * abs(first) + 1))
+                        like = st.lists(item, min_size=0 if isinstance(first, str) else 3,
+                                        max_size=max(len(sample), 3))
                     table[key] = draw(st.one_of(toml_values, like))
             data[section] = table
         else:
