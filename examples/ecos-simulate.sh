@@ -18,7 +18,7 @@ export LD_LIBRARY_PATH="$VENV/lib${LD_LIBRARY_PATH:+:$LD_LIBRARY_PATH}"
 ECOS_DIR=$("$VENV/bin/python" -c "import importlib.util as u; print(u.find_spec('ecospy').submodule_search_locations[0])")
 cp "$ECOS_DIR/binaries/ecos" "$OUT/ecos" && chmod +x "$OUT/ecos"
 
-"$VENV/bin/lic" build --out build
+"$VENV/bin/lic" build --build-dir build
 "$VENV/bin/lic" export-ssp --out "$OUT/system.ssp"
 STOP=14.754098360655737      # 3600 / 244 s: one trial
 STEP=0.004098360655737705    # 1 / 244 s
