@@ -5,7 +5,7 @@ One trial with learning off, then five with learning on: the X and T trajectorie
 within 1e-9 and so does the learned profile after the fifth learning trial. ecos resets
 between trials; libcosim cannot reset, so it re-instantiates the FMUs for every trial and the
 controller finds its profile in the memory file. Also: the .ssp loads in fmpy.ssp (schema
-validation) and the examples of the README's "Using the controller FMU in another tool" run as written.
+validation) and the examples of docs/interoperability.md's "Examples: fmpy, ecos, libcosim" run as written.
 """
 from __future__ import annotations
 
@@ -310,7 +310,7 @@ def test_ssp_runs_in_fmpy_ssp(ssp_file, scenario):
     default_store.forget(CONTROLLER)
 
 
-# -- the examples of the README ------------------------------------------------------------
+# -- the examples of the docs --------------------------------------------------------------
 DOC_EXAMPLE_FILES = ("README.md", "docs/interoperability.md")
 
 
@@ -334,13 +334,13 @@ def test_doc_example_runs(name, fmus, tmp_path, monkeypatch):
     for key in ("controller", "doc-controller"):
         default_store.forget(key)
     namespace: dict = {}
-    exec(compile(examples[name], f"README.md:{name}", "exec"), namespace)
+    exec(compile(examples[name], f"doc example {name}", "exec"), namespace)
     assert namespace["trials_learned"] == 2, "the example runs two trials on one memory"
     for key in ("controller", "doc-controller"):
         default_store.forget(key)
 
 
-if __name__ == "__main__":   # the largest differences between the engines (README: Using the controller FMU in another tool)
+if __name__ == "__main__":   # the largest differences between the engines (docs/interoperability.md)
     import tempfile
 
     from lic.build import build_fmus
