@@ -17,7 +17,7 @@
  *    logging is on (loggingOn, fmi2SetDebugLogging and its categories). The text is passed
  *    as "%s" argument, never as the printf format;
  *  - a slave method's result gives the status (lic_result_status): doStep's False is
- *    fmi2Discard (as pythonfmu), fmu_common.status.ERROR is fmi2Error;
+ *    fmi2Discard (as pythonfmu), fmu_common.protocol.ERROR is fmi2Error;
  *  - fmi2Reset builds a new slave object, as pythonfmu does (the slaves rely on it);
  *  - instances of a slave class with exclusive_instance_name (the controller) cannot share
  *    an instance name while both live (bridge.py);

@@ -112,7 +112,7 @@ void lic_copy_text(PyObj text, char *out, size_t size);
 
 /* The pythonfmu status an FMI call answers for a method's result: Python's True or None
  * -> 0 (OK); False -> `if_false`; an object with an integer attribute `fmi2_status`
- * (fmu_common.status) -> that status, clipped to 0..3; anything else -> 0. */
+ * (fmu_common.protocol) -> that status, clipped to 0..3; anything else -> 0. */
 int lic_result_status(PyObj result, int if_false);
 
 #endif /* LIC_PYTHON_RUNTIME_H */

@@ -13,8 +13,8 @@ divergence bound, a memory file that cannot be written) or by an FMU's error rai
 
 Interrupts. :class:`SafeInterrupts` turns SIGINT and SIGTERM during a run into
 :class:`RunInterrupted`, raised only where nothing is left half-done: never inside an FMU's
-code (pythonfmu answers a Python exception there with ``fmi2Fatal`` -- which the master then
-reports as a plant fault -- and may crash the host), never inside a commit to the memory
+code (the exception would end that FMI call with ``fmi2Error`` -- which the master then
+reports as the FMU's fault, not as an interrupt), never inside a commit to the memory
 file, never inside a step that writes the results folder. A signal that lands in such a
 place is acted on as soon as the code returns (re-delivered every few milliseconds); one
 that lands after the trial's commit lets that trial be recorded first. Each engine says
