@@ -260,6 +260,24 @@ def test_every_commit_keeps_the_previous_file_as_bak(tmp_path):
     store.forget("bak")
 
 
+def test_the_memory_file_is_the_documents_json_and_an_indented_one_reads_the_same(tmp_path):
+    """The file's text is ``json.dumps(to_document())`` (compact) character for character, its
+    checksum over the values: a file written with indentation (older versions) reads alike."""
+    rng = np.random.default_rng(3)
+    ff = rng.normal(size=(200, 3)) * 7.0
+    ff[0, 0], ff[1, 1], ff[2, 2] = -0.0, 5e-324, 1e11
+    profile = LearnedProfile(ff, 1.0 / 244.0, 4, 3, {"k1": 0.5, "beta": 0.9, "a": [1.0, 2.0]})
+    f = tmp_path / "m.json"
+    write_profile_file(str(f), profile, backup=False)
+    assert f.read_text() == json.dumps(profile.to_document(), separators=(",", ":"))
+    indented = tmp_path / "old.json"
+    indented.write_text(json.dumps(profile.to_document(), indent=2))
+    for path in (f, indented):
+        back = read_profile_file(str(path))
+        assert back.feedforward.tobytes() == ff.tobytes()
+        assert (back.trials, back.updates, back.gains) == (4, 3, profile.gains)
+
+
 def _truncate(path):
     data = Path(path).read_bytes()
     Path(path).write_bytes(data[: len(data) // 2])

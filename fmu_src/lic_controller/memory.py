@@ -41,7 +41,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import errno
 import fcntl
-import hashlib
 import json
 import math
 import os
@@ -52,6 +51,7 @@ import time
 
 import numpy as np
 
+from .memory_json import checksum as _checksum, document_text
 from .parameters import LearningGains, TrialGrid
 
 FILE_FORMAT = "lic-learned-profile"
@@ -218,19 +218,23 @@ class LearnedProfile:
 
     # -- file form ------------------------------------------------------------------------
     def to_document(self) -> dict:
-        body = {
-            "format": FILE_FORMAT,
-            "version": FILE_VERSION,
-            "step_size": self.step_size,
-            "samples": int(self.samples),
-            "joints": int(self.feedforward.shape[1]),
-            "trials": int(self.trials),
-            "updates": int(self.updates),
-            "gains": self.gains,
-            "feedforward": self.feedforward.tolist(),
-        }
+        """The memory file's JSON document: the fields, then ``sha256`` (:func:`_checksum`)."""
+        body = self._fields()
+        body["feedforward"] = self.feedforward.tolist()
         body["sha256"] = _checksum(body)
         return body
+
+    def to_text(self) -> str:
+        """The memory file's text: ``json.dumps(self.to_document(), separators=(",", ":"))``,
+        character for character, with the feedforward encoded once
+        (:func:`~lic_controller.memory_json.document_text`)."""
+        return document_text(self._fields(), "feedforward", self.feedforward.tolist())
+
+    def _fields(self) -> dict:
+        """The document's fields but the feedforward and the checksum, in the file's order."""
+        return {"format": FILE_FORMAT, "version": FILE_VERSION, "step_size": self.step_size,
+                "samples": int(self.samples), "joints": int(self.feedforward.shape[1]),
+                "trials": int(self.trials), "updates": int(self.updates), "gains": self.gains}
 
     def gains_differ(self, gains: LearningGains) -> bool:
         """True if the profile records gains other than ``gains`` (it was learned with others)."""
@@ -299,11 +303,6 @@ def gains_differences(recorded: dict, current: dict, recorded_as: str = "the pro
         if old != new:
             out.append(f"{key}: {recorded_as} {old}, {current_as} {new}")
     return out
-
-
-def _checksum(body: dict) -> str:
-    text = json.dumps(body, sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
 
 
 def read_profile_file(path: str, hint: bool = True) -> LearnedProfile:
@@ -399,8 +398,7 @@ def write_profile_file(path: str, profile: LearnedProfile, backup: bool = True) 
         fd, tmp = tempfile.mkstemp(prefix=_temporary_prefix(target), suffix=".json", dir=directory)
         os.fchmod(fd, 0o644)
         with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            # json.dumps uses the C encoder (json.dump the pure-Python one): same text, 2x faster
-            fh.write(json.dumps(profile.to_document(), separators=(",", ":")))
+            fh.write(profile.to_text())
             fh.flush()
             os.fsync(fh.fileno())
         kill_point("memory.written")
