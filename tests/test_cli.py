@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import argparse
 import json
+import subprocess
+import sys
 
 import pytest
 from lic_controller.parameters import ParameterError
@@ -56,6 +58,29 @@ def test_help_and_version_exit_0(capsys):
     assert main(["--version"]) == 0
     assert main(["plot", "--help"]) == 0
     assert "--trials LIST" in capsys.readouterr().out
+
+
+def test_help_and_a_scara_run_import_neither_the_analysis_nor_the_plots_nor_pinocchio(tmp_path):
+    """Start-up pays only for the command that runs: ``lic --help`` and every sub-command's
+    parser import no scipy (which python-control, bound lazily by :mod:`lic.lazy`, would
+    import), matplotlib or pinocchio; a SCARA run without plots imports none of them either
+    (pinocchio is for robot scenarios)."""
+    cfg = tmp_path / "short.toml"
+    cfg.write_text("[trial]\ntrials = 1\nsamples = 120\n")
+    script = f"""
+import sys
+from lic.cli import main
+heavy = ("scipy", "matplotlib", "pinocchio")
+assert main(["--help"]) == 0 and main(["analyze", "--help"]) == 0
+print("HELP", [m for m in heavy if m in sys.modules])
+assert main(["run", "--config", {str(cfg)!r}, "--engine", "in-process", "--no-plots",
+             "--no-progress", "--out", {str(tmp_path / "run")!r}]) == 0
+print("RUN", [m for m in heavy if m in sys.modules])
+"""
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert "HELP []" in out.stdout and "RUN []" in out.stdout, out.stdout
 
 
 def test_lic_build_uses_build_dir_says_up_to_date_and_keeps_the_old_spelling(tmp_path, capsys):

@@ -14,10 +14,11 @@ import numpy as np
 
 from .parameters import ParameterError, RobotParameters, per_joint
 
-try:
-    import pinocchio as pin
-except ImportError:  # pragma: no cover - exercised on hosts without the extra
-    pin = None
+_NOT_IMPORTED = object()
+pin = _NOT_IMPORTED
+"""The ``pinocchio`` module once :func:`require_pinocchio` imported it (``None``: this Python
+has none). Not imported with the package: ``import pinocchio`` takes about 0.1 s, which a
+run of the SCARA plant (whose scenario module reads the robot's parameters) need not pay."""
 
 UR5_URDF = "robots/ur_description/urdf/ur5_robot.urdf"
 """example-robot-data's UR5, relative to its share folder."""
@@ -34,6 +35,13 @@ INSTALL_HINT = ("pip install pin example-robot-data (the project's extra: "
 
 def require_pinocchio():
     """The ``pinocchio`` module, or :class:`RobotDependencyError` naming the package."""
+    global pin
+    if pin is _NOT_IMPORTED:
+        try:
+            import pinocchio
+        except ImportError:   # exercised on hosts without the extra
+            pinocchio = None
+        pin = pinocchio
     if pin is None:
         raise RobotDependencyError(
             f"the robot plant needs pinocchio (PyPI package 'pin') in the Python that runs "

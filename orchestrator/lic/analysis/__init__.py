@@ -56,25 +56,47 @@ Modules, in the order a check uses them
   the predicted floor, the suggested cut-off;
 * :mod:`~lic.analysis.report` -- :func:`analyze`, the table, the JSON copy, the plot.
 """
-from .convergence import coupled_learning, learning_convergence, time_varying_learning
-from .frequency import (feedback_stability, frequency_grid, learning_map, loop_gain_response,
-                        loop_gain_response_mimo, monotonic_bound_q)
-from .impedance import (BOUND_NAMES, estimate_bounds, impedance_error_map, sufficient_condition,
-                        target_impedance)
-from .lifted import (LiftedLearning, LiftedLearningMIMO, LiftedTrial, TimeVaryingLearning,
-                     converged_error, markov_blocks, markov_parameters, time_varying_model,
-                     toeplitz_norm_bound)
-from .linearize import (CONTACT_JOINT, COUPLED_JOINTS, GROUPS, JOINTS, Mode, analysis_modes,
-                        contact_height_sensitivity, coupled_linearization, joint_linearization,
-                        linearization_time, mode_at, plant_jacobian, reference_torque,
-                        time_varying_linearization)
-from .noise import (bias_error, contact_variation_response, disturbance_floor, learning_with_q,
-                    noise_floor, noise_variances, predicted_floor, suggest_q_cutoff)
-from .passivity import compensator_passivity
-from .report import analyze, analyze_joint, format_table, plot_loop_gain, strip_responses
-from .systems import (SampledLoop, closed_loop, compensator_system, coupled_closed_loop,
-                      plant_system, sampled_loop)
-from .verdict import VERDICTS
+import importlib
+
+_EXPORTS = {
+    "convergence": ("coupled_learning", "learning_convergence", "time_varying_learning"),
+    "frequency": ("feedback_stability", "frequency_grid", "learning_map", "loop_gain_response",
+                  "loop_gain_response_mimo", "monotonic_bound_q"),
+    "impedance": ("BOUND_NAMES", "estimate_bounds", "impedance_error_map", "sufficient_condition",
+                  "target_impedance"),
+    "lifted": ("LiftedLearning", "LiftedLearningMIMO", "LiftedTrial", "TimeVaryingLearning",
+               "converged_error", "markov_blocks", "markov_parameters", "time_varying_model",
+               "toeplitz_norm_bound"),
+    "linearize": ("CONTACT_JOINT", "COUPLED_JOINTS", "GROUPS", "JOINTS", "Mode", "analysis_modes",
+                  "contact_height_sensitivity", "coupled_linearization", "joint_linearization",
+                  "linearization_time", "mode_at", "plant_jacobian", "reference_torque",
+                  "time_varying_linearization"),
+    "noise": ("bias_error", "contact_variation_response", "disturbance_floor", "learning_with_q",
+              "noise_floor", "noise_variances", "predicted_floor", "suggest_q_cutoff"),
+    "passivity": ("compensator_passivity",),
+    "report": ("analyze", "analyze_joint", "format_table", "plot_loop_gain", "strip_responses"),
+    "systems": ("SampledLoop", "closed_loop", "compensator_system", "coupled_closed_loop",
+                "plant_system", "sampled_loop"),
+    "verdict": ("VERDICTS",),
+}
+"""The package's names by the module that defines them. They are imported on first use
+(PEP 562 ``__getattr__``): the lifted models need scipy, which ``lic --help`` and ``lic run``
+need not pay for; a module of the package (``lic.analysis.impedance``) imports alone."""
+_MODULE_OF = {name: module for module, names in _EXPORTS.items() for name in names}
+
+
+def __getattr__(name: str):
+    module = _MODULE_OF.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_MODULE_OF))
+
 
 __all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_system",
            "compensator_system", "closed_loop", "compensator_passivity", "impedance_error_map",

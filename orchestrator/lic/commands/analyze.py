@@ -7,9 +7,7 @@ import sys
 
 from lic_controller.parameters import ParameterError
 
-from ..analysis import BOUND_NAMES, analyze, format_table, plot_loop_gain, strip_responses
-from ..analysis.report import check_at_time
-from ..scenario import load_scenario
+from ..analysis.impedance import BOUND_NAMES
 from . import deprecated_option
 
 
@@ -64,6 +62,12 @@ def _bounds(items) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
+    # here, not at the top: the analysis needs scipy and python-control, which every other
+    # command (and ``lic --help``) would pay for at start-up
+    from ..analysis import analyze, format_table, plot_loop_gain, strip_responses
+    from ..analysis.report import check_at_time
+    from ..scenario import load_scenario
+
     if args.horizon < 1:
         raise ParameterError("--horizon", args.horizon, "an integer >= 1 (trials)")
     if args.stride < 1:
