@@ -279,7 +279,9 @@ class ResultsWriter:
             self._fill_reference(h5)
             for k in sorted(files):
                 with h5py.File(files[k], "r") as src:
-                    _copy_group(src, h5.create_group(trial_name(k)))
+                    # H5Ocopy: the trial's attributes and datasets as they are, copied in
+                    # the library (4x faster than through numpy, _copy_group)
+                    src.copy(src["/"], h5, name=trial_name(k))
             if final_profile is not None:
                 h5.create_dataset("final_profile", data=final_profile)
 
