@@ -24,6 +24,7 @@ LAYERS = {
     "lic.master": 2, "lic.reference_run": 2, "lic.analysis": 2,
     "lic.engines": 3, "lic.results": 3,
     "lic.plots": 4, "lic.ssp": 4,  # files for other tools, written whole by lic.results.atomic
+    "lic.plot_helpers": 4.5,       # lic.plots in a helper process (falls back to lic.plots)
     "lic.experiment": 5,
     "lic.sweep": 6,
     "lic.cli": 7, "lic.commands": 7,

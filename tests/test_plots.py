@@ -159,3 +159,37 @@ def test_a_figure_drawn_again_on_an_emptied_one_is_the_same_picture(run_dir, tmp
             alone = draw(dataclasses.replace(run, figures={}), tmp_path / f"alone-{path.name}")
             same = matplotlib.image.imread(path) == matplotlib.image.imread(alone)
             assert same.all(), (trials, path.name)
+
+
+def test_the_plot_helper_draws_the_pngs_this_process_draws_and_exits(run_dir, tmp_path):
+    """The helper process (and its fork) writes, byte for byte, the PNGs plot_results writes
+    here, lists them in the order of PLOTS, and is gone after close()."""
+    from lic.plot_helpers import SHARES, PlotHelper
+    out, _ = run_dir
+    assert sorted(name for share in SHARES for name in share) == sorted(PLOTS)
+    here = plot_results(out, out=tmp_path / "here")
+    helper = PlotHelper()
+    proc = helper.proc
+    try:
+        drawn = helper.draw(out, out=tmp_path / "helper")
+    finally:
+        helper.close()
+    assert proc.returncode == 0
+    assert [p.name for p in drawn] == list(PLOTS)
+    for a, b in zip(here, drawn):
+        assert b.parent == tmp_path / "helper" and a.read_bytes() == b.read_bytes(), b.name
+
+
+def test_figures_a_gone_helper_cannot_draw_are_drawn_here(run_dir, tmp_path):
+    from lic.plot_helpers import PlotHelper
+    out, _ = run_dir
+    helper = PlotHelper()
+    helper.proc.kill()
+    helper.proc.wait()
+    try:
+        drawn = helper.draw(out, trials=[2], out=tmp_path / "gone")
+    finally:
+        helper.close()
+    assert [p.name for p in drawn] == list(PLOTS)
+    here = plot_results(out, trials=[2], out=tmp_path / "here")
+    assert [a.read_bytes() == b.read_bytes() for a, b in zip(here, drawn)] == [True] * len(PLOTS)

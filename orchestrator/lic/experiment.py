@@ -269,7 +269,7 @@ class LearningRun:
                                           accept_other_gains=options.force)
         self.store = self.engine.store
         self.interrupts = SafeInterrupts(self.engine)
-        self.writer = self.bar = self.profile = self.lock = None
+        self.writer = self.bar = self.profile = self.lock = self.plotters = None
         self.records, self.metrics = [], []
         self.failure = None
         self.warnings = list(options.warnings)
@@ -325,6 +325,9 @@ class LearningRun:
                                         overwrite=o.overwrite, warnings=self.warnings)
             if o.resume:
                 self.metrics.extend(self.writer.summary.get("trials", []))
+            if o.plots:   # matplotlib imported by a helper while the trials run
+                from .plot_helpers import PlotHelper
+                self.plotters = PlotHelper.start()
         if o.progress:
             if sys.stderr.isatty():
                 from tqdm import tqdm
@@ -391,7 +394,11 @@ class LearningRun:
         self.engine.release()
 
     def release_folder(self) -> None:
-        """The results folder's lock released (and its lock file removed)."""
+        """The plot helper ended and the results folder's lock released (and its lock file
+        removed)."""
+        if self.plotters is not None:
+            self.plotters.close()
+            self.plotters = None
         if self.lock is not None:
             self.lock.release()
 
@@ -413,9 +420,12 @@ class LearningRun:
                 self.writer.failed(self.next_index, exc)
                 raise
             if self.options.plots and self.writer.first is not None:
-                from .plots import plot_results
                 try:
-                    result.extra["plots"] = plot_results(result.out_dir)
+                    if self.plotters is not None:
+                        result.extra["plots"] = self.plotters.draw(result.out_dir)
+                    else:
+                        from .plots import plot_results
+                        result.extra["plots"] = plot_results(result.out_dir)
                 except Exception as exc:  # noqa: BLE001 - a plot never loses the results
                     result.warnings.append(f"the plots were not drawn: {type(exc).__name__}: {exc}")
             self.writer.complete(result.wall_time_s)

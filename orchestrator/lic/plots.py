@@ -194,7 +194,7 @@ def _read(out_dir: Path, trials) -> _Run:
                 read_scenario(summary))
 
 
-def plot_results(out_dir, trials=None, out=None) -> list[Path]:
+def plot_results(out_dir, trials=None, out=None, figures=None) -> list[Path]:
     """Write the plots of a results folder (:data:`PLOTS`).
 
     Parameters
@@ -205,22 +205,74 @@ def plot_results(out_dir, trials=None, out=None) -> list[Path]:
         The trials to draw (:func:`select_trials`); default :func:`default_trials`.
     out : path, optional
         Where to write the PNGs (created); default ``out_dir``.
+    figures : sequence of str, optional
+        Names of :data:`PLOTS` to draw, in this order (default: all).
 
     Returns
     -------
     list of Path
-        The files written, in the order of :data:`PLOTS`.
+        The files written, in the order of :data:`PLOTS` (or of ``figures``).
     """
     out_dir = Path(out_dir)
     target = Path(out) if out is not None else out_dir
     run = _read(out_dir, trials)
     target.mkdir(parents=True, exist_ok=True)
-    return [_impedance_error(run, target / PLOTS[0]),
-            _trajectory_error(run, target / PLOTS[1]),
-            _trajectory(run, target / PLOTS[2]),
-            _feedforward(run, target / PLOTS[3]),
-            _contact_force(run, target / PLOTS[4]),
-            _rms_per_trial(run, target / PLOTS[5])]
+    draw = dict(zip(PLOTS, (_impedance_error, _trajectory_error, _trajectory, _feedforward,
+                            _contact_force, _rms_per_trial)))
+    return [draw[name](run, target / name) for name in (PLOTS if figures is None else figures)]
+
+
+def serve() -> None:
+    """The helper process of :class:`lic.plot_helpers.PlotHelper`: matplotlib's fonts and
+    caches loaded by a small figure drawn off screen, then one request read from standard
+    input (a JSON line: ``out_dir``, ``trials``, ``out`` and ``shares``, lists of names of
+    :data:`PLOTS`), each share after the first drawn by a fork of this process, and the
+    answer written as a JSON line: ``files`` (``[name, path]`` of every figure drawn; a
+    share that failed is missing) and ``order`` (:data:`PLOTS`)."""
+    import io
+    import json
+    import os
+    import signal
+    import sys
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)    # the run's Ctrl-C is the parent's
+    fig = Figure(figsize=(2, 1), dpi=DPI)
+    FigureCanvasAgg(fig)
+    fig.add_subplot().plot([0.0, 1.0])
+    fig.savefig(io.BytesIO(), format="png")
+    line = sys.stdin.readline()
+    if not line:
+        os._exit(0)
+    request = json.loads(line)
+
+    def draw(share) -> list:
+        try:
+            return [[name, str(path)] for name, path in zip(share, plot_results(
+                request["out_dir"], request["trials"], request["out"], figures=share))]
+        except Exception:  # noqa: BLE001 - the parent draws the share again and says why
+            return []
+
+    first, *others = request["shares"]
+    forks = []
+    for share in others:
+        read_end, write_end = os.pipe()
+        pid = os.fork()
+        if pid == 0:                                 # the copy: one share, then gone
+            os.close(read_end)
+            with os.fdopen(write_end, "w", encoding="utf-8") as fh:
+                fh.write(json.dumps(draw(share)))
+            os._exit(0)
+        os.close(write_end)
+        forks.append((pid, read_end))
+    files = draw(first)
+    for pid, read_end in forks:
+        with os.fdopen(read_end, encoding="utf-8") as fh:
+            text = fh.read()
+        os.waitpid(pid, 0)
+        files += json.loads(text) if text else []
+    sys.stdout.write(json.dumps({"files": files, "order": list(PLOTS)}) + "\n")
+    sys.stdout.flush()
+    os._exit(0)                 # every PNG is closed; nothing else to tear down
 
 
 # -- the figures -------------------------------------------------------------------------
