@@ -193,3 +193,19 @@ def test_figures_a_gone_helper_cannot_draw_are_drawn_here(run_dir, tmp_path):
     assert [p.name for p in drawn] == list(PLOTS)
     here = plot_results(out, trials=[2], out=tmp_path / "here")
     assert [a.read_bytes() == b.read_bytes() for a, b in zip(here, drawn)] == [True] * len(PLOTS)
+
+
+def test_a_run_with_the_plot_helper_lists_the_pngs_a_run_without_it_draws(run_dir, tmp_path):
+    """``plot_helper=True`` (what ``lic run`` sets): the same PNGs, byte for byte, as the
+    run of the fixture drew in its own process, and the helper is gone at the end."""
+    import os
+    import subprocess
+    out, _ = run_dir
+    result = run_scenario(default_scenario(), trials=3, engine="in-process", out_dir=tmp_path,
+                          progress=False, plot_helper=True)
+    assert [p.name for p in result.extra["plots"]] == list(PLOTS)
+    for name in PLOTS:
+        assert (tmp_path / name).read_bytes() == (out / name).read_bytes(), name
+    children = subprocess.run(["pgrep", "-P", str(os.getpid()), "-f", "lic.plots import serve"],
+                              capture_output=True, text=True)
+    assert children.stdout == ""

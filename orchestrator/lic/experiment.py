@@ -144,6 +144,12 @@ class RunOptions:
         (:func:`lic.results.layout.default_series_every`). Every trial's measures are kept.
     plots : bool
         Draw the plots of the folder at the end.
+    plot_helper : bool
+        With ``plots``: draw them in a helper process started with the run, which imports
+        matplotlib while the trials run and draws on two cores (:mod:`lic.plot_helpers`;
+        the same PNGs). For a run that has the machine to itself (``lic run``); off by
+        default, where runs share the cores (a sweep's workers), as it adds the helper's
+        process time.
     force : bool
         Go on from a memory file learned with other gains (a warning, recorded in the
         summary) instead of refusing it.
@@ -170,6 +176,7 @@ class RunOptions:
     overwrite: bool = True
     series_every: int | None = None
     plots: bool = True
+    plot_helper: bool = False
     force: bool = False
     warnings: Sequence[str] = ()
     fmi_version: int = 2
@@ -325,7 +332,7 @@ class LearningRun:
                                         overwrite=o.overwrite, warnings=self.warnings)
             if o.resume:
                 self.metrics.extend(self.writer.summary.get("trials", []))
-            if o.plots:   # matplotlib imported by a helper while the trials run
+            if o.plots and o.plot_helper:   # matplotlib imported while the trials run
                 from .plot_helpers import PlotHelper
                 self.plotters = PlotHelper.start()
         if o.progress:
@@ -500,7 +507,7 @@ def _finished_result(scenario, summary, engine, out_dir) -> ExperimentResult:
 
 def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: bool = False,
                keep_records: bool = True, on_trial=None, on_start=None, force: bool = False,
-               plots: bool = True) -> ExperimentResult:
+               plots: bool = True, plot_helper: bool = False) -> ExperimentResult:
     """Go on with the run in ``out_dir`` after a crash (or an abort, or an interrupt), from
     its memory file.
 
@@ -516,7 +523,8 @@ def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: boo
     same learned profile as an uninterrupted run. A trial whose learning was committed but
     whose record was lost (killed between the two) is replayed without learning from the
     profile before it (``FILE.bak``, or ``m_0 = 0`` for the run's first trial), which gives
-    its exact time series, or else listed in ``lost_trials``.
+    its exact time series, or else listed in ``lost_trials``. ``plots`` and ``plot_helper``
+    are those of :class:`RunOptions`.
     """
     from lic_controller.memory import (MemoryFileError, backup_path, gains_record,
                                        read_profile_file)
@@ -581,6 +589,7 @@ def resume_run(out_dir, *, build_dir: str | os.PathLike = "build", progress: boo
                               keep_records=keep_records, memory_file=memory_file,
                               on_trial=on_trial, on_start=on_start,
                               first_trial=point["next_trial"], resume=True, plots=plots,
+                              plot_helper=plot_helper,
                               warnings=warnings, force=force,
                               series_every=summary.get("series_every"))
     result.extra.update(finished=False, resumed_at=point["next_trial"], dropped=point["dropped"],

@@ -167,7 +167,7 @@ def _resume(args) -> int:
     try:
         result = resume_run(args.resume, build_dir=args.build_dir, progress=not args.no_progress,
                             keep_records=False, on_trial=_on_trial, on_start=on_start,
-                            force=args.force, plots=not args.no_plots)
+                            force=args.force, plots=not args.no_plots, plot_helper=True)
     except RunInterrupted as exc:
         exc.out_dir = args.resume
         raise
@@ -245,6 +245,7 @@ def _new_run(args) -> int:
                               memory_file=memory_file, on_trial=_on_trial, on_start=on_start,
                               fresh=args.fresh, overwrite=False, force=args.force,
                               series_every=args.series_every, plots=not args.no_plots,
+                              plot_helper=True,
                               warnings=warnings, fmi_version=args.fmi)
     except RunInterrupted as exc:
         exc.out_dir = out
