@@ -1,7 +1,8 @@
 """The analysis with the Q-filter and the sensors, and the certified verdict.
 
-The predicted floor against the co-simulation (in-process, which equals the FMU path bit
-for bit, tests/test_master_paths.py), the linear model's sensitivity to the plane's height
+The predicted floor and the converged error of the repeating part against the
+co-simulation (in-process, which equals the FMU path bit for bit,
+tests/test_master_paths.py), the linear model's sensitivity to the plane's height
 against finite differences of the cores, the learning map with the sensor chain (Q off
 does not contract with the paper-hardware sensors, which is why those runs diverge), the
 certified upper bound of ||G|| against a dense SVD, and the issue's stiffness cases.
@@ -13,10 +14,13 @@ import json
 import numpy as np
 import pytest
 
-from lic.analysis import (LiftedLearning, Mode, analyze, closed_loop, contact_variation_response,
+from lic.analysis import (GROUPS, LiftedLearning, Mode, analyze, closed_loop,
+                          contact_variation_response, converged_repeating_error,
                           coupled_linearization, joint_linearization, learning_with_q,
                           markov_parameters, mode_at, predicted_floor, sampled_loop,
                           toeplitz_norm_bound)
+from lic.analysis.repeating import _ForwardBackward
+from lic_controller.qfilter import QFilter
 from lic.cli import main
 from lic.experiment import run_scenario
 from lic.metrics import trial_impedance_error
@@ -42,6 +46,51 @@ def test_predicted_floor_matches_the_cosimulation_within_25_percent(q_cutoff):
         assert np.all(measured[1:] > 1.5 * w[0, 1:])          # the degradation of (14)
     else:
         assert np.all(measured[1:] < 1.05 * w[0, 1:])
+
+
+def test_without_q_learning_leaves_no_repeating_error_to_the_iterations_tolerance():
+    """Exact sensors, Q off (the default scenario, where learning converges): the update
+    stops when it would change m by less than tol (1 + max|m|), so |βk1 z| is below that on
+    every sample the feedforward reaches (z[0] is the initial state's, 0)."""
+    s = default_scenario()
+    tol = 1e-10
+    c = converged_repeating_error(s, tol=tol)
+    assert all(c["settled"].values())
+    for name, idx in GROUPS.items():
+        peak = max(c["max_abs_feedforward"][i] for i in idx)
+        for i in idx:
+            assert c["rms_z"][i] <= tol * (1.0 + peak) / s.gains.learning_gain[i]
+
+
+def test_the_converged_error_with_q_matches_the_cosimulation_within_25_percent():
+    """The paper-hardware Q-filter (0.5 Hz, order 1) with exact sensors and no noise, the
+    same plane every trial: the RMS impedance error the co-simulation settles at is what the
+    lifted update leaves of the repeating part. z's Coulomb friction is off: at the contact's
+    onset its tanh is not linear (the velocity changes by about v_c) and the prediction is
+    1.29x the co-simulation's on z1 with it (docs/sensors.md)."""
+    hw = load_scenario("examples/paper-hardware.toml")
+    s = default_scenario().with_overrides({
+        "controller": {"q_cutoff": hw.gains.q_cutoff.tolist(), "q_order": int(hw.gains.q_order)},
+        "environment": {"contact_height_variation": 0.0},
+        "robot": {"coulomb_friction": [0.0, *default_scenario().robot.coulomb_friction[1:]]}})
+    predicted = np.array(converged_repeating_error(s)["rms_impedance_error"])
+    w = np.array([m["rms_impedance_error"] for m in
+                  run_scenario(s, trials=30, engine="in-process").metrics])
+    np.testing.assert_allclose(w[-1], w[-6], rtol=1e-3)          # settled
+    np.testing.assert_allclose(w[-1], predicted, rtol=0.25)
+    assert np.all(w[-1] > 0.01 * w[0])                            # Q leaves a part of it
+
+
+def test_the_analysis_q_filter_is_the_cores():
+    """The forward-backward pass in scipy's sosfilt gives the core's QFilter.apply, at the
+    core's edges (odd extension, the steady state of the first sample) and on short trials."""
+    rng = np.random.default_rng(1)
+    for order in (1, 2, 3):
+        q = QFilter([0.5, 0.0, 7.0], order, 1.0 / 244.0)
+        for n in (1, 2, 3, 7, 40, 3600):
+            m = rng.standard_normal((n, 3)).cumsum(axis=0)
+            np.testing.assert_allclose(_ForwardBackward(q).apply(m), q.apply(m),
+                                       rtol=1e-12, atol=1e-12 * np.max(np.abs(m)))
 
 
 def test_the_plane_height_sensitivity_of_the_linear_model_is_the_cores():
@@ -80,6 +129,10 @@ def test_with_the_paper_hardware_sensors_learning_needs_the_q_filter():
         assert without["monotonic_bound_q"][group]["bound"] > 1.1
     assert np.all(np.isinf(without["predicted_floor"]["learning"]))
     assert np.all(np.isfinite(with_q["predicted_floor"]["learning"]))
+    # the lifted update along the trial diverges too: no converged error
+    assert not any(without["converged_error"]["settled"].values())
+    assert np.all(np.isinf(without["converged_error"]["rms_impedance_error"]))
+    assert np.all(np.isfinite(with_q["converged_error"]["rms_impedance_error"]))
     # with exact sensors the paper's update needs no Q: the suggestion says so
     assert learning_with_q(default_scenario())["suggested_q_cutoff_hz"] == [0.0, 0.0, 0.0]
 
@@ -140,9 +193,15 @@ def test_the_issues_stiff_planes_are_not_called_monotonic():
     assert report["coupled"]["free"]["lifted_norm_bound"] < 1.0
 
 
-def test_lic_analyze_reports_the_q_filter_the_floor_and_a_cutoff(tmp_path, capsys):
+def test_lic_analyze_reports_the_q_filter_the_floor_the_converged_error_and_a_cutoff(capsys):
     assert main(["analyze", "--config", "examples/paper-hardware.toml", "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)["learning_with_q"]
+    conv = doc["converged_error"]
+    api = converged_repeating_error(load_scenario("examples/paper-hardware.toml"))
+    for key in ("rms_z", "rms_impedance_error", "rms_feedforward_change", "max_abs_feedforward"):
+        assert conv[key] == pytest.approx(api[key], rel=1e-12)
+    assert set(conv["trials"]) == set(conv["settled"]) == {"z1", "theta2+theta3"}
+    assert all(conv["settled"].values()) and all(np.isfinite(conv["rms_impedance_error"]))
     assert doc["q_cutoff_hz"] == [0.5, 0.5, 0.5]
     assert set(doc["monotonic_bound_q"]) == {"z1", "theta2+theta3"}
     assert all(b["bound"] < 1.0 for b in doc["monotonic_bound_q"].values())
@@ -151,3 +210,5 @@ def test_lic_analyze_reports_the_q_filter_the_floor_and_a_cutoff(tmp_path, capsy
     assert main(["analyze", "--config", "examples/paper-hardware.toml"]) == 0
     table = capsys.readouterr().out
     assert "predicted_floor" in table and "suggested q_cutoff" in table and "||G||≤" in table
+    line = next(r for r in table.splitlines() if "converged_error" in r)
+    assert "z1/θ2/θ3" in line and "/".join(f"{v:.4g}" for v in conv["rms_impedance_error"]) in line

@@ -32,7 +32,8 @@ trial's ``z``.
 With the scenario's sensors and Q-filter (:mod:`~lic.analysis.noise`): each joint group's
 loop with the sensor chain in it (:func:`sampled_loop`), the learning map with Q
 ``sup_ω σ_max(Q(I + e^{jωhλ}ΛP))`` (:func:`monotonic_bound_q`), the converged error with Q
-on the lifted model (:func:`converged_error`), the stationary covariance that measurement
+on the lifted model (:func:`converged_error`; of the repeating part of trial 0 along the
+trial, :func:`converged_repeating_error`), the stationary covariance that measurement
 noise drives into ``m_k`` and the floor of the true impedance error it and the other
 non-repeating parts leave (:func:`predicted_floor`), and a suggested cut-off. "monotonic" is
 decided from a certified upper bound of ``||G||`` (:func:`toeplitz_norm_bound`).
@@ -52,6 +53,8 @@ Modules, in the order a check uses them
   and ``||G^k||``;
 * :mod:`~lic.analysis.verdict` -- check 5's verdict and suggestions;
 * :mod:`~lic.analysis.convergence` -- check 5 per loop (SISO, coupled, time-varying);
+* :mod:`~lic.analysis.repeating` -- the repeating error of trial 0 and what learning with
+  the Q-filter leaves of it (the converged error along the trial);
 * :mod:`~lic.analysis.noise` -- learning with the Q-filter and the sensors: the noise floor,
   the predicted floor, the suggested cut-off;
 * :mod:`~lic.analysis.report` -- :func:`analyze`, the table, the JSON copy, the plot.
@@ -71,6 +74,7 @@ from .linearize import (CONTACT_JOINT, COUPLED_JOINTS, GROUPS, JOINTS, Mode, ana
 from .noise import (bias_error, contact_variation_response, disturbance_floor, learning_with_q,
                     noise_floor, noise_variances, predicted_floor, suggest_q_cutoff)
 from .passivity import compensator_passivity
+from .repeating import TrialModel, converged_repeating_error, ideal_feedforward, target_trajectory
 from .report import analyze, analyze_joint, format_table, plot_loop_gain, strip_responses
 from .systems import (SampledLoop, closed_loop, compensator_system, coupled_closed_loop,
                       plant_system, sampled_loop)
@@ -89,4 +93,5 @@ __all__ = ["JOINTS", "Mode", "analysis_modes", "joint_linearization", "plant_sys
            "frequency_grid", "learning_map", "monotonic_bound_q", "LiftedTrial", "converged_error",
            "toeplitz_norm_bound", "contact_height_sensitivity", "mode_at", "bias_error",
            "contact_variation_response", "disturbance_floor", "learning_with_q", "noise_floor",
-           "noise_variances", "predicted_floor", "suggest_q_cutoff", "SampledLoop", "sampled_loop"]
+           "noise_variances", "predicted_floor", "suggest_q_cutoff", "SampledLoop", "sampled_loop",
+           "TrialModel", "converged_repeating_error", "ideal_feedforward", "target_trajectory"]

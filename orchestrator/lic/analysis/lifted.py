@@ -326,7 +326,7 @@ class TimeVaryingLearning(_LiftedMap):
 
     @classmethod
     def from_matrices(cls, A, B, C, learning_gain, lead: int, delay: int = 1,
-                      chunk: int = 64) -> "TimeVaryingLearning":
+                      chunk: int = 64, reuse=None) -> "TimeVaryingLearning":
         """The lifted map of the closed loop ``x[j+1] = A_j x[j] + B_j m[j]``, ``z[j] = C x[j]``.
 
         Parameters
@@ -346,13 +346,16 @@ class TimeVaryingLearning(_LiftedMap):
             Jacobi).
         chunk : int
             Samples per chunk of the products (:meth:`_build_chunks`).
+        reuse : (TimeVaryingLearning, ndarray of bool (N,)), optional
+            A model with the same ``C`` and ``chunk`` and the samples where its ``A_j``,
+            ``B_j`` are these: its chunks of such samples only are taken over.
         """
         model = cls.__new__(cls)
         model._assemble(np.asarray(A, dtype=float), np.asarray(B, dtype=float),
-                        np.asarray(C, dtype=float), learning_gain, lead, delay, chunk)
+                        np.asarray(C, dtype=float), learning_gain, lead, delay, chunk, reuse)
         return model
 
-    def _assemble(self, a, b, c, learning_gain, lead, delay, chunk=64):
+    def _assemble(self, a, b, c, learning_gain, lead, delay, chunk=64, reuse=None):
         n, nx = a.shape[0], a.shape[1]
         if a.shape != (n, nx, nx) or b.shape[:2] != (n, nx) or c.shape != (b.shape[2], nx):
             raise ValueError(f"A (N, nx, nx), B (N, nx, p), C (p, nx) expected, got "
@@ -361,19 +364,24 @@ class TimeVaryingLearning(_LiftedMap):
         self._setup(learning_gain, lead, delay)
         self.A, self.B, self.C = a, b, c
         self._at = np.ascontiguousarray(np.swapaxes(a, 1, 2))
-        self._chunks = self._build_chunks(chunk)
+        self._chunks = self._build_chunks(chunk, reuse)
 
-    def _build_chunks(self, length: int) -> list:
+    def _build_chunks(self, length: int, reuse=None) -> list:
         """Per chunk of ``length`` samples: ``z_c = O x_c + T u_c``, ``x_{c+1} = Φ x_c + R u_c``.
 
         Exact (the same recursion, grouped); a product with ``P`` then costs N/length
-        small dense products instead of N Python steps.
+        small dense products instead of N Python steps. ``reuse``: see :meth:`from_matrices`.
         """
         a, b, c = self.A, self.B, self.C
         nx, p = a.shape[1], self.channels
         chunks = []
-        for start in range(0, self.samples, length):
+        for k, start in enumerate(range(0, self.samples, length)):
             n = min(length, self.samples - start)
+            if reuse is not None and reuse[1][start:start + n].all():
+                old = reuse[0]._chunks[k]
+                if old[:2] == (start, n) and np.array_equal(reuse[0].C, c):
+                    chunks.append(old)
+                    continue
             basis = np.zeros((nx, nx + n * p))
             basis[:, :nx] = np.eye(nx)
             rows = np.empty((n, p, nx + n * p))
@@ -387,13 +395,35 @@ class TimeVaryingLearning(_LiftedMap):
         return chunks
 
     def _p(self, u):
-        out = np.empty((self.samples, self.channels))
+        # the inputs' parts of every chunk at once; only the chunks' start states in turn
+        length = self._chunks[0][1]
+        count, p = len(self._chunks), self.channels
+        if "_stacked" not in self.__dict__:
+            self._stacked = self._stack_chunks(length)
+        obs, toe, phi, reach = self._stacked
+        padded = np.zeros((count * length, p))
+        padded[:self.samples] = u
+        uc = padded.reshape(count, length * p)
+        ys = np.matmul(toe, uc[:, :, None])[:, :, 0]
+        pushed = np.matmul(reach, uc[:, :, None])[:, :, 0]
+        starts = np.empty((count, self.A.shape[1]))
         x = np.zeros(self.A.shape[1])
-        for start, n, obs, toe, phi, reach in self._chunks:
-            uc = u[start:start + n].ravel()
-            out[start:start + n] = (obs @ x + toe @ uc).reshape(n, self.channels)
-            x = phi @ x + reach @ uc
-        return out
+        for c in range(count):
+            starts[c] = x
+            x = phi[c] @ x + pushed[c]
+        ys += np.matmul(obs, starts[:, :, None])[:, :, 0]
+        return ys.reshape(count * length, p)[:self.samples]
+
+    def _stack_chunks(self, length: int):
+        """The chunks' matrices stacked, the last one padded with zeros to ``length``."""
+        count, p, nx = len(self._chunks), self.channels, self.A.shape[1]
+        obs = np.zeros((count, length * p, nx))
+        toe = np.zeros((count, length * p, length * p))
+        phi = np.zeros((count, nx, nx))
+        reach = np.zeros((count, nx, length * p))
+        for c, (_, n, o, t, f, r) in enumerate(self._chunks):
+            obs[c, :n * p], toe[c, :n * p, :n * p], phi[c], reach[c, :, :n * p] = o, t, f, r
+        return obs, toe, phi, reach
 
     def _pt(self, y):
         out = np.empty((self.samples, self.channels))
@@ -578,30 +608,58 @@ class LiftedTrial:
         return self._apply(self.wf, m)
 
 
-def converged_error(lifted: LiftedTrial, d, learning_gain, lead: int, q_filter=None,
-                    trials: int = 400, tol: float = 1e-10) -> dict:
+def converged_error(lifted, d, learning_gain, lead: int, q_filter=None,
+                    trials: int = 400, tol: float = 1e-10, initial=None) -> dict:
     """The ``z`` learning leaves: ``m_{k+1} = Q(m_k + Λ (P m_k + d)[· + λ])`` iterated on
     the linear lifted model until it settles (the core's Q-filter, edges included).
 
-    ``d``: ``z`` of trial 0 (``m = 0``), shape (N, p), the repeating disturbance. In the
-    long-trial limit ``z_∞ = (I - Q(I - LG))⁻¹(I - Q) d`` (SISO form, ``G = -P``): without Q
-    it is 0 where learning converges.
+    In the long-trial limit ``z_∞ = (I - Q(I - LG))⁻¹(I - Q) d`` (SISO form, ``G = -P``,
+    ``L = Λ`` with the lead): without Q it is 0 where learning converges.
+
+    Parameters
+    ----------
+    lifted : LiftedTrial or TrialModel
+        ``P``: anything with ``samples`` (N) and ``z(m)`` (``P m`` for ``m`` of shape (N, p)).
+    d : ndarray, shape (N, p)
+        ``z`` of trial 0 (``m = 0``), the repeating disturbance [m/s, rad/s].
+    learning_gain : array_like, shape (p,)
+        ``Λ = βk1`` per joint.
+    lead : int
+        ``λ`` [samples] (the core's :func:`~lic_controller.learning.lead_indices`).
+    q_filter : object with ``apply(m)``, optional
+        The Q-filter over the trial (None: the paper's (14)).
+    trials, tol : int, float
+        Stop when the next update would change ``m`` by less than ``tol (1 + max|m|)``
+        (settled: without Q then ``|Λ z[j]| < tol (1 + max|m|)`` on every sample the
+        feedforward reaches), or after ``trials`` updates, or when the change grows past
+        1e6 (1 + its first value): not settled.
+    initial : ndarray, shape (N, p), optional
+        ``m`` to start from (default 0: trial 0).
 
     Returns
     -------
     dict
-        ``z`` (N, p), ``rms_z`` (p,), ``m``, ``trials`` (iterations taken).
+        ``z`` (N, p) (the error of ``m``), ``rms_z`` (p,), ``m``, ``trials`` (updates
+        applied), ``settled``.
     """
     idx = lead_indices(lifted.samples, lead)
     lam = np.asarray(learning_gain, dtype=float)
-    m = np.zeros_like(np.asarray(d, dtype=float))
-    for k in range(trials):
-        new = m + lam * (lifted.z(m) + d)[idx]
+    d = np.asarray(d, dtype=float)
+    m = np.zeros_like(d) if initial is None else np.array(initial, dtype=float)
+    settled, first, applied = False, None, 0
+    z = lifted.z(m) + d
+    while applied < trials:
+        new = m + lam * z[idx]
         if q_filter is not None:
             new = q_filter.apply(new)
         change = float(np.max(np.abs(new - m)))
-        m = new
+        first = change if first is None else first
         if change < tol * (1.0 + float(np.max(np.abs(m)))):
+            settled = True            # m is a fixed point to tol: keep it, z is its error
             break
-    z = lifted.z(m) + d
-    return {"z": z, "rms_z": np.sqrt(np.mean(z ** 2, axis=0)), "m": m, "trials": k + 1}
+        if not np.isfinite(change) or change > 1e6 * (1.0 + first):
+            break
+        m, applied = new, applied + 1
+        z = lifted.z(m) + d
+    return {"z": z, "rms_z": np.sqrt(np.mean(z ** 2, axis=0)), "m": m, "trials": applied,
+            "settled": settled}

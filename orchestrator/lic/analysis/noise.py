@@ -21,7 +21,8 @@ is per frequency ``m_{k+1} = A m_k + E (d + N_z n_k)``, so
 
 :func:`predicted_floor` puts them together per joint, averaged over the instants;
 :func:`learning_with_q` is the report block of ``lic analyze`` (``q_cutoff_hz``,
-``monotonic_bound_q``, ``predicted_floor``, a suggested cut-off).
+``monotonic_bound_q``, ``predicted_floor``, a suggested cut-off, and the repeating part's
+``converged_error`` of :mod:`~lic.analysis.repeating`).
 
 The model is frozen-time. Encoder quantisation is modelled as white position noise of
 variance ``min(r²/12, r |Ẋ_d| h / 2)`` (:func:`noise_variances`); a loop that limit-cycles
@@ -40,6 +41,7 @@ from .frequency import frequency_grid, learning_map, monotonic_bound_q
 from .lifted import LiftedTrial
 from .linearize import (CONTACT_JOINT, GROUPS, JOINTS, contact_height_sensitivity,
                         coupled_linearization, mode_at)
+from .repeating import converged_repeating_error
 from .systems import NOISES, sampled_loop
 
 DEFAULT_INSTANTS = 36
@@ -459,7 +461,8 @@ def suggest_q_cutoff(scenario: Scenario, loops: _FrozenLoops, coulomb: str = "ig
     return {"q_cutoff_hz": suggested, "reason": reason, "floors": floors}
 
 
-def learning_with_q(scenario: Scenario, coulomb: str = "ignore", times=None) -> dict:
+def learning_with_q(scenario: Scenario, coulomb: str = "ignore", times=None,
+                    converged: bool = True) -> dict:
     """The analysis with the scenario's Q-filter and sensors (``lic analyze``).
 
     Returns
@@ -470,7 +473,10 @@ def learning_with_q(scenario: Scenario, coulomb: str = "ignore", times=None) -> 
         the sensor chain in the loop and the Coulomb friction as ``coulomb``), with the
         instant and frequency of the peak and ``contracts``; ``predicted_floor``
         (:func:`predicted_floor`); ``suggested_q_cutoff_hz`` and ``suggestion``
-        (:func:`suggest_q_cutoff`); ``method``.
+        (:func:`suggest_q_cutoff`); with ``converged``, ``converged_error``: the ``z`` and
+        true impedance error that learning leaves of the repeating part of trial 0
+        (:func:`~lic.analysis.repeating.converged_repeating_error`, the Coulomb friction's
+        slope whatever ``coulomb`` says); ``method``.
     """
     s = scenario
     q_filter = scenario_q_filter(s)
@@ -488,14 +494,17 @@ def learning_with_q(scenario: Scenario, coulomb: str = "ignore", times=None) -> 
         bounds[name] = best
     floor = predicted_floor(s, q_filter, loops=loops)
     suggestion = suggest_q_cutoff(s, loops.every(3), coulomb)
-    return {"q_cutoff_hz": s.gains.q_cutoff.tolist(), "q_order": int(s.gains.q_order),
-            "sensors": s.sensors.record(), "monotonic_bound_q": bounds,
-            "predicted_floor": floor, "suggested_q_cutoff_hz": suggestion["q_cutoff_hz"],
-            "suggestion": suggestion["reason"],
-            "method": (f"frozen-time loops at {len(loops.times)} instants with the sensor chain; "
-                       f"sup over {loops.omega.size} frequencies to Nyquist (long-trial); "
-                       f"predicted floor: noise, force-sensor bias and contact-height "
-                       f"variation, Coulomb slope auto")}
+    out = {"q_cutoff_hz": s.gains.q_cutoff.tolist(), "q_order": int(s.gains.q_order),
+           "sensors": s.sensors.record(), "monotonic_bound_q": bounds,
+           "predicted_floor": floor, "suggested_q_cutoff_hz": suggestion["q_cutoff_hz"],
+           "suggestion": suggestion["reason"],
+           "method": (f"frozen-time loops at {len(loops.times)} instants with the sensor chain; "
+                      f"sup over {loops.omega.size} frequencies to Nyquist (long-trial); "
+                      f"predicted floor: noise, force-sensor bias and contact-height "
+                      f"variation, Coulomb slope auto")}
+    if converged:
+        out["converged_error"] = converged_repeating_error(s)
+    return out
 
 
 __all__ = ["DEFAULT_INSTANTS", "Q_CANDIDATES_HZ", "NOISE_GROWTH", "lyapunov", "noise_variances",

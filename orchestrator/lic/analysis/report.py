@@ -3,7 +3,8 @@
 :func:`analyze` runs checks 1-6 for every joint and mode (:func:`analyze_joint`), the
 coupled θ2-θ3 loop and, on request, the time-varying model, then the analysis with the
 scenario's Q-filter and sensors (:func:`lic.analysis.noise.learning_with_q`: the
-``monotonic_bound_q``, the ``predicted_floor``, a suggested cut-off), and returns one
+``monotonic_bound_q``, the ``predicted_floor``, the ``converged_error``, a suggested
+cut-off), and returns one
 JSON-ready document (``lic analyze --json``); :func:`format_table` is the human table,
 :func:`plot_loop_gain` the plot of ``|1 + βk1 e^{jωhL} P|`` against frequency, and
 :func:`strip_responses` drops the frequency-response arrays kept for that plot.
@@ -120,7 +121,7 @@ def analyze(scenario: Scenario, stiffnesses=(), trials: int = 10, at_time: float
         (:func:`coupled_learning`), ``time_varying`` -> mode -> group -> entry (only with
         ``time_varying``), ``sufficient_condition`` -> joint -> mode, and
         ``learning_with_q`` (with ``with_q``: ``q_cutoff_hz``, ``monotonic_bound_q``,
-        ``predicted_floor``, ``suggested_q_cutoff_hz``, see
+        ``predicted_floor``, ``converged_error``, ``suggested_q_cutoff_hz``, see
         :func:`lic.analysis.noise.learning_with_q`).
 
     Raises
@@ -278,6 +279,13 @@ def format_q_block(q: dict) -> list:
     rows.append(f"    parts: noise {vec(f['noise'], '.4g')}, force-sensor bias "
                 f"{vec(f['force_bias'], '.4g')}, contact-height variation "
                 f"{vec(f['contact_variation'], '.4g')}")
+    c = q.get("converged_error")
+    if c is not None:
+        rows.append(f"  converged_error (RMS that learning leaves of the repeating part, noise-free) "
+                    f"z1/θ2/θ3: impedance error {vec(c['rms_impedance_error'], '.4g')} [N, N m], "
+                    f"z {vec(c['rms_z'], '.3g')} [m/s, rad/s]; settled after "
+                    + ", ".join(f"{SHOWN.get(g, g)} {n}" for g, n in c["trials"].items())
+                    + " trials of the linear model")
     rows.append(f"  suggested q_cutoff {vec(q['suggested_q_cutoff_hz'])} Hz: "
                 + "; ".join(f"{SHOWN.get(g, g)}: {r}" for g, r in q["suggestion"].items()))
     return rows
