@@ -49,17 +49,24 @@ def test_predicted_floor_matches_the_cosimulation_within_25_percent(q_cutoff):
 
 
 def test_without_q_learning_leaves_no_repeating_error_to_the_iterations_tolerance():
-    """Exact sensors, Q off (the default scenario, where learning converges): the update
-    stops when it would change m by less than tol (1 + max|m|), so |βk1 z| is below that on
-    every sample the feedforward reaches (z[0] is the initial state's, 0)."""
+    """Exact sensors, Q off (the default scenario, where learning converges). Iterated, the
+    update stops when it would change m by less than tol (1 + max|m|), so |βk1 z| is below
+    that on every sample the feedforward reaches (z[0] is the initial state's, 0). Where
+    learning contracts lic analyze takes the fixed point of (14) instead: z = 0, with the
+    feedforward the iteration reaches (its remaining updates are a few times its last)."""
     s = default_scenario()
     tol = 1e-10
-    c = converged_repeating_error(s, tol=tol)
-    assert all(c["settled"].values())
+    iterated = converged_repeating_error(s, tol=tol)
+    assert all(iterated["settled"].values())
     for name, idx in GROUPS.items():
-        peak = max(c["max_abs_feedforward"][i] for i in idx)
+        peak = max(iterated["max_abs_feedforward"][i] for i in idx)
         for i in idx:
-            assert c["rms_z"][i] <= tol * (1.0 + peak) / s.gains.learning_gain[i]
+            assert iterated["rms_z"][i] <= tol * (1.0 + peak) / s.gains.learning_gain[i]
+    exact = converged_repeating_error(s, contracts={name: True for name in GROUPS})
+    assert all(exact["settled"].values()) and exact["rms_z"] == [0.0, 0.0, 0.0]
+    assert all(0.0 < r < 1.0 for r in exact["spectral_radius"].values())
+    np.testing.assert_allclose(exact["max_abs_feedforward"], iterated["max_abs_feedforward"],
+                               rtol=100 * tol)
 
 
 def test_the_converged_error_with_q_matches_the_cosimulation_within_25_percent():

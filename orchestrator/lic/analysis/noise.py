@@ -503,7 +503,8 @@ def learning_with_q(scenario: Scenario, coulomb: str = "ignore", times=None,
                       f"predicted floor: noise, force-sensor bias and contact-height "
                       f"variation, Coulomb slope auto")}
     if converged:
-        out["converged_error"] = converged_repeating_error(s)
+        out["converged_error"] = converged_repeating_error(
+            s, contracts={name: b["contracts"] for name, b in bounds.items()})
     return out
 
 

@@ -162,11 +162,35 @@ class TrialModel:
         self.dw = np.stack([lp.D[wr, fc] for lp in stack])[which]
         if any(np.any(lp.C[zr] != self.C) or np.any(lp.D[zr, mc]) for lp in stack):
             raise ValueError("z = C s with one C and no feedthrough from m expected")
-        gain = np.asarray(s.gains.learning_gain, dtype=float)[list(idx)]
-        self.delay, self.code = first.delay, code
-        reuse = None if previous is None else (previous._map, previous.code == code)
-        self._map = TimeVaryingLearning.from_matrices(self.A, self.B, self.C, gain, s.gains.lead,
-                                                      self.delay, reuse=reuse)
+        self.gain = np.asarray(s.gains.learning_gain, dtype=float)[list(idx)]
+        self.lead, self.delay, self.code = int(s.gains.lead), first.delay, code
+        self._previous = previous
+
+    @property
+    def lifted(self) -> TimeVaryingLearning:
+        """The products with ``P`` (made on first use, with ``previous``' unchanged chunks)."""
+        if "_lifted" not in self.__dict__:
+            old = self._previous
+            reuse = None if old is None or "_lifted" not in old.__dict__ else \
+                (old._lifted, old.code == self.code)
+            self._lifted = TimeVaryingLearning.from_matrices(
+                self.A, self.B, self.C, self.gain, self.lead, self.delay, reuse=reuse)
+            self._previous = None
+        return self._lifted
+
+    def spectral_radius(self) -> float:
+        """``ρ(G)`` of the update (14) without Q, ``G = I + P Λ S`` on ``z[delay:]``: lower
+        triangular when the lead equals the delay, so the largest modulus of the eigenvalues
+        of its diagonal blocks ``I + C A_{r-1} ... A_{r-d+1} B_{r-d} Λ`` (exact); else
+        ARPACK on the products."""
+        if self.lead != self.delay:
+            return self.lifted.spectral_radius()
+        d, n = self.delay, self.samples
+        prod = self.B[:n - d]
+        for k in range(1, d):
+            prod = self.A[k:n - d + k] @ prod
+        blocks = np.eye(self.p)[None] + (self.C[None] @ prod) * self.gain[None, None, :]
+        return float(np.max(np.abs(np.linalg.eigvals(blocks))))
 
     @staticmethod
     def _loop(s: Scenario, idx, t: float, touching: bool, coulomb: str, cache: dict):
@@ -185,7 +209,7 @@ class TrialModel:
     def z(self, m) -> np.ndarray:
         """``P m`` [m/s, rad/s] for ``m`` [N, N m] of shape (N, p), zero initial state (by
         :class:`~lic.analysis.lifted.TimeVaryingLearning`'s chunked products)."""
-        return self._map._p(np.asarray(m, dtype=float))
+        return self.lifted._p(np.asarray(m, dtype=float))
 
     def run(self, m, force=None):
         """``(z, w, s)`` of the loop driven by ``m`` (N, p) [N, N m] and ``force`` (N,) [N],
@@ -246,7 +270,7 @@ def _group_q(scenario: Scenario, idx):
 
 def converged_repeating_error(scenario: Scenario, coulomb: str = "slope",
                               segments: int = SEGMENTS, tol: float = 1e-8,
-                              trials: int = 1000) -> dict:
+                              trials: int = 1000, contracts: dict | None = None) -> dict:
     """The ``z`` and true impedance error (36) that learning with the scenario's Q-filter
     leaves of the repeating part of trial 0, noise-free, per joint (see the module docstring).
 
@@ -270,6 +294,13 @@ def converged_repeating_error(scenario: Scenario, coulomb: str = "slope",
         The update's stopping rule (:func:`~lic.analysis.lifted.converged_error`): settled
         when the next update would change ``m`` by less than ``tol (1 + max|m|)``; at most
         ``trials`` updates.
+    contracts : dict, optional
+        Per group (``"z1"``, ``"theta2+theta3"``): whether learning contracts at every
+        frequency (``monotonic_bound_q < 1`` at every instant,
+        :func:`~lic.analysis.noise.learning_with_q`). A group without Q-filter that does,
+        with the lead equal to the delay and ``ρ(G) < 1``, gets the fixed point of (14)
+        (:func:`_without_q`) instead of the iteration: the same limit, without the
+        hundreds of updates. Default: iterate every group.
 
     Returns
     -------
@@ -278,55 +309,105 @@ def converged_repeating_error(scenario: Scenario, coulomb: str = "slope",
         [N, N m] over the trial (``inf`` where the update does not settle),
         ``rms_feedforward_change`` (RMS of ``m_∞ − m*``) and ``max_abs_feedforward``
         (``max|m_∞|``) [N, N m]; per group: ``trials`` (updates from ``m = 0`` until settled,
-        over all passes), ``contact_passes``, ``settled``; ``method``.
+        over all passes; None for the fixed point of :func:`_without_q`), ``contact_passes``,
+        ``settled``, ``spectral_radius`` (``ρ(G)`` of :func:`_without_q`, else None);
+        ``method``.
     """
     s = scenario
-    n = s.grid.samples
     traj = target_trajectory(s)
     mstar = ideal_feedforward(s, traj)
-    env = s.environment
-    x, v = traj[0][:, CONTACT_JOINT], traj[1][:, CONTACT_JOINT]
-    plane = np.array([contact_force(env, x[k], v[k]) for k in range(n)])
-    pressed = env.contact_stiffness * (env.contact_height - x) - env.contact_damping * v
+    plane = _Plane(s, traj)
     keys = ("rms_z", "rms_impedance_error", "rms_feedforward_change", "max_abs_feedforward")
     out = {key: [0.0] * 3 for key in keys}
-    out.update({"trials": {}, "contact_passes": {}, "settled": {}})
+    out.update({"trials": {}, "contact_passes": {}, "settled": {}, "spectral_radius": {}})
     cache: dict = {}
     for name, idx in GROUPS.items():
         cols = list(idx)
-        gain = np.asarray(s.gains.learning_gain, dtype=float)[cols]
+        touch = plane.touches and CONTACT_JOINT in idx
+
+        def model_on(contact, previous=None, idx=idx):
+            return TrialModel(s, idx, contact, coulomb, segments, cache, previous)
+
+        model = model_on(plane.below if touch else np.zeros(s.grid.samples, dtype=bool))
         q = _group_q(s, idx)
-        touch = CONTACT_JOINT in idx and env.contact_stiffness > 0.0
-        contact = x < env.contact_height if touch else np.zeros(n, dtype=bool)
-        m, updates, model = None, 0, None
-        for passes in range(1, CONTACT_PASSES + 1):
-            model = TrialModel(s, idx, contact, coulomb, segments, cache, model)
-            force = np.where(contact, pressed - plane, -plane) if touch else None
-            d, w, states = model.run(-mstar[:, cols], force)       # trial 0 of this model
-            res = converged_error(model, d, gain, s.gains.lead, q, trials=trials - updates,
-                                  tol=tol, initial=m)       # learning goes on on the new model
-            m, updates = res["m"], updates + res["trials"]
-            _, wm, sm = model.run(m)                               # linear: add what m does
-            w, states = w + wm, states + sm
-            if not touch or not res["settled"]:
-                break
-            below = x + states[:, cols.index(CONTACT_JOINT)] < env.contact_height   # X* + δx
-            if np.array_equal(below, contact):
-                break
-            contact = below
-        settled = bool(res["settled"])
-        values = (_rms(res["z"]), _rms(w), _rms(res["m"] - mstar[:, cols]),
+        exact = q is None and model.lead == model.delay and bool((contracts or {}).get(name))
+        res = _without_q(model, mstar[:, cols]) if exact else None
+        if res is None or not res["settled"]:
+            res = _with_q(model, model_on, mstar[:, cols], q, plane if touch else None, tol,
+                          trials)
+        settled = res["settled"]
+        values = (_rms(res["z"]), _rms(res["w"]), _rms(res["m"] - mstar[:, cols]),
                   np.max(np.abs(res["m"]), axis=0))
         for key, value in zip(keys, values):
             for k, i in enumerate(cols):
                 out[key][i] = float(value[k]) if settled else float("inf")
-        out["trials"][name], out["contact_passes"][name] = int(updates), passes
-        out["settled"][name] = settled
-    out["method"] = (f"the lifted update iterated to its fixed point (tol {tol:g}) on the loop "
-                     f"linearised along the trial ({segments} parts, Coulomb friction "
+        out["trials"][name], out["contact_passes"][name] = res["trials"], res["passes"]
+        out["settled"][name], out["spectral_radius"][name] = settled, res["spectral_radius"]
+    out["method"] = (f"the loop linearised along the trial ({segments} parts, Coulomb friction "
                      f"{coulomb}, the sensor chain, no noise) about the target impedance's "
-                     f"trajectory with the plane, the contact set iterated")
+                     f"trajectory with the plane; the lifted update iterated to its fixed point "
+                     f"(tol {tol:g}), the contact set iterated; without Q where learning "
+                     f"contracts, the fixed point m* of (14) and the exact spectral radius of "
+                     f"its lifted map")
     return out
+
+
+class _Plane:
+    """The plane (6) along ``X*``: where it is below the plane, its force ``F(X*)`` and the
+    force of the linear contact ``K_s (X_s − X*) − c Ẋ*`` [N], per sample."""
+
+    def __init__(self, scenario: Scenario, trajectory):
+        env = scenario.environment
+        x, v = trajectory[0][:, CONTACT_JOINT], trajectory[1][:, CONTACT_JOINT]
+        self.touches = env.contact_stiffness > 0.0
+        self.x, self.height = x, env.contact_height
+        self.below = x < env.contact_height
+        self.force = np.array([contact_force(env, a, b) for a, b in zip(x.tolist(), v.tolist())])
+        self.pressed = env.contact_stiffness * (env.contact_height - x) - env.contact_damping * v
+
+    def switch_force(self, contact) -> np.ndarray:
+        """What the linear model on the contact set ``contact`` misses of the plane at ``X*``:
+        ``K_s (X_s − X*) − c Ẋ* − F(X*)`` in contact, ``−F(X*)`` out of it, shape (N,) [N]."""
+        return np.where(contact, self.pressed - self.force, -self.force)
+
+
+def _without_q(model: TrialModel, mstar: np.ndarray) -> dict:
+    """The paper's (14) with the lead equal to the delay: ``G`` is lower triangular, learning
+    converges iff ``ρ(G) < 1`` (its diagonal, exact), and then to ``z = 0`` on every sample
+    the feedforward reaches: ``m_∞ = m*`` but on the last ``λ`` samples, which reach no
+    ``z`` and get the updates of sample ``N - 1 - λ`` (the lead's clamp,
+    :func:`lic_controller.learning.lead_indices`), so ``m_∞ = m*[N - 1 - λ]`` there. The
+    plane's switch adds no force (the contact set is ``X*``'s)."""
+    rho = model.spectral_radius()
+    lam, n = model.lead, model.samples
+    m = mstar.copy()
+    m[n - lam:] = mstar[n - 1 - lam]
+    z, w, _ = model.run(m - mstar)
+    return {"z": z, "w": w, "m": m, "settled": bool(rho < 1.0), "trials": None, "passes": 1,
+            "spectral_radius": rho}
+
+
+def _with_q(model: TrialModel, model_on, mstar, q, plane, tol: float, trials: int) -> dict:
+    """The passes of :func:`converged_repeating_error` with the Q-filter ``q`` (``plane``:
+    None for a group the plane does not act on)."""
+    m, updates, contact = None, 0, None if plane is None else plane.below
+    for passes in range(1, CONTACT_PASSES + 1):
+        force = None if plane is None else plane.switch_force(contact)
+        d, w, states = model.run(-mstar, force)                # trial 0 of this model
+        res = converged_error(model, d, model.gain, model.lead, q, trials=trials - updates,
+                              tol=tol, initial=m)             # learning goes on on the new model
+        m, updates = res["m"], updates + res["trials"]
+        _, wm, sm = model.run(m)                                 # linear: add what m does
+        w, states = w + wm, states + sm
+        if plane is None or not res["settled"]:
+            break
+        below = plane.x + states[:, model.joints.index(CONTACT_JOINT)] < plane.height  # X* + δx
+        if np.array_equal(below, contact):
+            break
+        contact = below
+        model = model_on(contact, model)
+    return {"z": res["z"], "w": w, "m": m, "settled": bool(res["settled"]), "trials": updates,
+            "passes": passes, "spectral_radius": None}
 
 
 def _rms(a) -> np.ndarray:

@@ -283,12 +283,23 @@ def format_q_block(q: dict) -> list:
     if c is not None:
         rows.append(f"  converged_error (RMS that learning leaves of the repeating part, noise-free) "
                     f"z1/θ2/θ3: impedance error {vec(c['rms_impedance_error'], '.4g')} [N, N m], "
-                    f"z {vec(c['rms_z'], '.3g')} [m/s, rad/s]; settled after "
-                    + ", ".join(f"{SHOWN.get(g, g)} {n}" for g, n in c["trials"].items())
-                    + " trials of the linear model")
+                    f"z {vec(c['rms_z'], '.3g')} [m/s, rad/s]")
+        rows.append("    along the trial: " + "; ".join(
+            f"{SHOWN.get(g, g)} " + _settling(c, g) for g in c["settled"]))
     rows.append(f"  suggested q_cutoff {vec(q['suggested_q_cutoff_hz'])} Hz: "
                 + "; ".join(f"{SHOWN.get(g, g)}: {r}" for g, r in q["suggestion"].items()))
     return rows
+
+
+def _settling(c: dict, group: str) -> str:
+    """How the converged error of ``group`` was reached (:func:`format_q_block`)."""
+    if c["trials"][group] is None:
+        return (f"the fixed point of (14), ρ(G) = {c['spectral_radius'][group]:.4f} "
+                f"({'converges' if c['settled'][group] else 'does NOT converge'})")
+    passes = c["contact_passes"][group]
+    return ((f"settled after {c['trials'][group]} updates" if c["settled"][group]
+             else f"does NOT settle ({c['trials'][group]} updates)")
+            + (f", {passes} contact sets" if passes > 1 else ""))
 
 
 def _sensors_on(record: dict) -> bool:
