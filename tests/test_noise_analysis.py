@@ -48,7 +48,7 @@ def test_predicted_floor_matches_the_cosimulation_within_25_percent(q_cutoff):
         assert np.all(measured[1:] < 1.05 * w[0, 1:])
 
 
-def test_without_q_learning_leaves_no_repeating_error_to_the_iterations_tolerance():
+def test_without_q_the_converged_error_is_zero_to_the_iterations_tolerance():
     """Exact sensors, Q off (the default scenario, where learning converges). Iterated, the
     update stops when it would change m by less than tol (1 + max|m|), so |βk1 z| is below
     that on every sample the feedforward reaches (z[0] is the initial state's, 0). Where
@@ -74,7 +74,7 @@ def test_the_converged_error_with_q_matches_the_cosimulation_within_25_percent()
     same plane every trial: the RMS impedance error the co-simulation settles at is what the
     lifted update leaves of the repeating part. z's Coulomb friction is off: at the contact's
     onset its tanh is not linear (the velocity changes by about v_c) and the prediction is
-    1.29x the co-simulation's on z1 with it (docs/sensors.md)."""
+    1.29x the co-simulation's on z1 with it (docs/analysis.md)."""
     hw = load_scenario("examples/paper-hardware.toml")
     s = default_scenario().with_overrides({
         "controller": {"q_cutoff": hw.gains.q_cutoff.tolist(), "q_order": int(hw.gains.q_order)},
