@@ -25,6 +25,8 @@ the plane. The plane is piecewise linear: the samples in contact are those of th
 *converged* trajectory ``X* + δx``, not of ``X*`` (a Q-filtered feedforward lets the tool
 reach the plane earlier), so the contact set is iterated until it repeats, with the force
 ``K_s (X_s − X*) − F(X*)`` that the switch adds as an input (:func:`converged_repeating_error`).
+Without Q, where learning contracts, the fixed point of (14) is known and taken instead of
+the iteration (:func:`_without_q`).
 
 Measurement noise, a force-sensor bias and the plane height's variation are not here: they
 are :func:`~lic.analysis.noise.predicted_floor`'s.
@@ -333,7 +335,7 @@ def converged_repeating_error(scenario: Scenario, coulomb: str = "slope",
         exact = q is None and model.lead == model.delay and bool((contracts or {}).get(name))
         res = _without_q(model, mstar[:, cols]) if exact else None
         if res is None or not res["settled"]:
-            res = _with_q(model, model_on, mstar[:, cols], q, plane if touch else None, tol,
+            res = _iterated(model, model_on, mstar[:, cols], q, plane if touch else None, tol,
                           trials)
         settled = res["settled"]
         values = (_rms(res["z"]), _rms(res["w"]), _rms(res["m"] - mstar[:, cols]),
@@ -387,9 +389,10 @@ def _without_q(model: TrialModel, mstar: np.ndarray) -> dict:
             "spectral_radius": rho}
 
 
-def _with_q(model: TrialModel, model_on, mstar, q, plane, tol: float, trials: int) -> dict:
-    """The passes of :func:`converged_repeating_error` with the Q-filter ``q`` (``plane``:
-    None for a group the plane does not act on)."""
+def _iterated(model: TrialModel, model_on, mstar, q, plane, tol: float, trials: int) -> dict:
+    """The passes of :func:`converged_repeating_error`: the update with the Q-filter ``q``
+    (None: the paper's (14)) iterated on each contact set (``plane``: None for a group the
+    plane does not act on)."""
     m, updates, contact = None, 0, None if plane is None else plane.below
     for passes in range(1, CONTACT_PASSES + 1):
         force = None if plane is None else plane.switch_force(contact)
