@@ -56,10 +56,16 @@ def analysis_modes(scenario: Scenario, stiffnesses=()) -> list[Mode]:
     stiffnesses : sequence of float
         Further environment stiffnesses ``K_s`` [N/m] (> 0) to analyse.
     """
+    return contact_modes(scenario.environment.contact_stiffness, stiffnesses)
+
+
+def contact_modes(contact_stiffness: float, stiffnesses=()) -> list[Mode]:
+    """Free motion, contact with ``contact_stiffness`` (the scenario's ``K_s`` [N/m]; none
+    where it is 0) and with each of ``stiffnesses`` [N/m] not already among them: the modes of
+    the SCARA's and a robot's analysis alike."""
     modes = [Mode("free", 0.0)]
-    ks = scenario.environment.contact_stiffness
-    if ks > 0.0:
-        modes.append(Mode("contact", ks))
+    if contact_stiffness > 0.0:
+        modes.append(Mode("contact", contact_stiffness))
     for k in stiffnesses:
         k = float(k)
         if not math.isfinite(k) or k <= 0.0:

@@ -26,7 +26,6 @@ feels; :func:`trajectory_model` linearises the same way along a recorded trial i
 from __future__ import annotations
 
 from dataclasses import replace
-import math
 
 import numpy as np
 
@@ -34,7 +33,7 @@ from lic_controller.law import compensator_discretization, compensator_gains
 
 from ..scenario import Scenario
 from .lifted import TimeVaryingLearning, _power_norms
-from .linearize import Mode
+from .linearize import Mode, contact_modes
 from .verdict import VERDICTS, decide_verdict
 
 COULOMB = ("slope", "ignore")
@@ -44,18 +43,7 @@ reference's joint rates, or left out (the linear model then has viscous friction
 
 def robot_modes(scenario: Scenario, stiffnesses=()) -> list[Mode]:
     """Free motion, contact with the scenario's ``K_s`` and with each of ``stiffnesses`` [N/m]."""
-    modes = [Mode("free", 0.0)]
-    ks = scenario.environment.stiffness
-    if ks > 0.0:
-        modes.append(Mode("contact", ks))
-    for k in stiffnesses:
-        k = float(k)
-        if not math.isfinite(k) or k <= 0.0:
-            from lic_controller.parameters import ParameterError
-            raise ParameterError("stiffness", k, "a finite number of N/m > 0")
-        if all(abs(m.stiffness - k) > 1e-12 * k for m in modes):
-            modes.append(Mode(f"contact@{k:g}", k))
-    return modes
+    return contact_modes(scenario.environment.stiffness, stiffnesses)
 
 
 def linearized_plant(scenario: Scenario, mode: Mode, coulomb: str = "slope"):
