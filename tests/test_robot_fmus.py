@@ -5,7 +5,6 @@ Needs the optional ``robots`` extra (pinocchio, example-robot-data); skipped wit
 """
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import math
 import subprocess
@@ -16,13 +15,9 @@ import zipfile
 import numpy as np
 import pytest
 
-pytest.importorskip(
-    "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")
-try:
-    importlib.metadata.distribution("example-robot-data")
-except importlib.metadata.PackageNotFoundError:
-    pytest.skip("the UR5 comes from example-robot-data: pip install -e '.[robots]'",
-                allow_module_level=True)
+from robot_packages import require_robot_packages
+
+require_robot_packages()
 
 from fmpy import read_model_description  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402

@@ -7,19 +7,14 @@ Needs the optional ``robots`` extra (pinocchio, example-robot-data) and ecospy.
 """
 from __future__ import annotations
 
-import importlib.metadata
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-pytest.importorskip(
-    "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")
-try:
-    importlib.metadata.distribution("example-robot-data")
-except importlib.metadata.PackageNotFoundError:
-    pytest.skip("the UR5 comes from example-robot-data: pip install -e '.[robots]'",
-                allow_module_level=True)
+from robot_packages import require_robot_packages
+
+require_robot_packages()
 
 from lic.build import build_for  # noqa: E402
 from lic.master import CoSimulation  # noqa: E402

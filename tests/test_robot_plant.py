@@ -4,7 +4,6 @@ Needs the optional ``robots`` extra (pinocchio, example-robot-data); skipped wit
 """
 from __future__ import annotations
 
-import importlib.metadata
 import json
 import math
 from pathlib import Path
@@ -12,13 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-pin = pytest.importorskip(
-    "pinocchio", reason="the robot plant needs pinocchio (PyPI 'pin'): pip install -e '.[robots]'")
-try:
-    importlib.metadata.distribution("example-robot-data")
-except importlib.metadata.PackageNotFoundError:
-    pytest.skip("the UR5 comes from example-robot-data: pip install -e '.[robots]'",
-                allow_module_level=True)
+from robot_packages import require_robot_packages
+
+pin = require_robot_packages()
 
 from scipy.integrate import solve_ivp  # noqa: E402
 
